@@ -1,0 +1,315 @@
+"""The plant as an object: packed parameters, static equilibrium, stepping, energy.
+
+``Plant`` owns the state arrays and calls the compiled model (``model.advance``);
+everything here is set-up or bookkeeping, nothing runs per RK4 stage.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import layout as L
+from .errors import DivergenceError, InputError
+from .model import advance, magic_formula
+from .params import Vehicle
+
+G = 9.81  # [m/s^2]
+
+ACTUATOR_MODELS = {"pmsm": L.ACT_PMSM, "first-order": L.ACT_FIRST_ORDER}
+
+
+def corner_static_loads(v: Vehicle) -> np.ndarray:
+    """Static sprung load on each spring [N] for this configuration and payload
+    (payload at the CMC, so the split follows the CMC position)."""
+    c = v.chassis
+    w = v.sprung_mass * G
+    front = w * c.b_rear / v.wheelbase / 2.0
+    rear = w * c.a_front / v.wheelbase / 2.0
+    return np.array([front, front, rear, rear])
+
+
+def _design_spring_preloads(v: Vehicle) -> np.ndarray:
+    """Spring preloads [N]: the nominal-payload car of this configuration sits at
+    design height (a PALS retrofit re-seats the springs for the actuator mass)."""
+    extra = 4.0 * v.actuator.mass if v.configuration.actuators else 0.0
+    w = (v.chassis.sprung_mass + extra) * G
+    c = v.chassis
+    front = w * c.b_rear / v.wheelbase / 2.0
+    rear = w * c.a_front / v.wheelbase / 2.0
+    return np.array([front, front, rear, rear])
+
+
+def _unloaded_tyre_radius(v: Vehicle) -> np.ndarray:
+    """Unloaded radius [m]: the original car's loaded radius (paper's R_wh) plus its
+    static tyre deflection."""
+    c = v.chassis
+    out = np.empty(4)
+    for i in range(4):
+        ax = v.axle(i)
+        share = (c.b_rear if i < 2 else c.a_front) / v.wheelbase / 2.0
+        load = c.sprung_mass * G * share + ax.unsprung_mass * G
+        out[i] = ax.wheel_radius + load / ax.tyre_stiffness
+    return out
+
+
+def pack(v: Vehicle, actuator_model: str = "pmsm") -> np.ndarray:
+    """Flatten the vehicle into the model's parameter vector (layout P_*, C_*)."""
+    if actuator_model not in ACTUATOR_MODELS:
+        from .errors import UnknownNameError
+        raise UnknownNameError("actuator model", actuator_model, ACTUATOR_MODELS)
+    c, t, a, act = v.chassis, v.tyre, v.aero, v.actuator
+    p = np.zeros(L.N_PARAM)
+    L_ = v.wheelbase
+    h_ra = (v.front.roll_centre_height * c.b_rear + v.rear.roll_centre_height * c.a_front) / L_
+    p[L.P_G] = G
+    p[L.P_MS] = v.sprung_mass
+    p[L.P_M] = v.total_mass
+    p[L.P_HPHI] = c.cg_height - h_ra
+    p[L.P_HTHETA] = c.cg_height - c.pitch_centre_height
+    p[L.P_IXX] = c.roll_inertia * v.payload_factor
+    p[L.P_IYY] = c.pitch_inertia * v.payload_factor
+    p[L.P_IZZ] = c.yaw_inertia * (v.total_mass / (c.sprung_mass + 2 * (v.front.unsprung_mass + v.rear.unsprung_mass)))
+    p[L.P_HPC] = c.pitch_centre_height
+    p[L.P_DRAG] = 0.5 * a.air_density * a.drag_coefficient * a.frontal_area
+    p[L.P_STEER_RATIO] = v.steering.ratio
+    p[L.P_FZ0] = t.nominal_load
+    p[L.P_MUX] = t.mu_x
+    p[L.P_MUY] = t.mu_y
+    p[L.P_PDY2] = t.mu_load_sensitivity
+    p[L.P_CX] = t.shape_x
+    p[L.P_CY] = t.shape_y
+    p[L.P_EX] = t.curvature_x
+    p[L.P_EY] = t.curvature_y
+    p[L.P_KX] = t.slip_stiffness_x
+    p[L.P_PKY1] = t.cornering_p1
+    p[L.P_PKY2] = t.cornering_p2
+    p[L.P_RBX1] = t.combined_bx
+    p[L.P_RBY1] = t.combined_by
+    p[L.P_RBX2] = t.combined_cx
+    p[L.P_RBY2] = t.combined_cy
+    p[L.P_SIGX] = t.relaxation_x
+    p[L.P_SIGY] = t.relaxation_y
+    p[L.P_FRR] = t.rolling_resistance
+    p[L.P_TDRIVE] = v.powertrain.drive_torque_max
+    p[L.P_PDRIVE] = v.powertrain.drive_power_max
+    p[L.P_ABS_ON] = v.powertrain.abs_slip_onset
+    p[L.P_ABS_OFF] = v.powertrain.abs_slip_release
+    p[L.P_CREEP] = v.powertrain.creep_speed
+    p[L.P_ACT_MODEL] = ACTUATOR_MODELS[actuator_model] if v.configuration.actuators else L.ACT_NONE
+    p[L.P_GEAR] = act.gear_ratio
+    p[L.P_BETA0] = act.beta0
+    p[L.P_BETA1] = act.beta1
+    p[L.P_BETA2] = act.beta2
+    p[L.P_POLES] = act.pole_pairs
+    p[L.P_FLUX] = act.flux_linkage
+    p[L.P_RPH] = act.phase_resistance
+    p[L.P_LD] = act.inductance_d
+    p[L.P_LQ] = act.inductance_q
+    p[L.P_VDC] = act.dc_link_voltage
+    wc = 2.0 * math.pi * act.current_loop_bandwidth
+    p[L.P_KP_I] = act.inductance_q * wc          # pole-zero cancellation: Kp = L wc, Ki = R wc
+    p[L.P_KI_I_D] = act.phase_resistance * wc
+    p[L.P_KI_I_Q] = act.phase_resistance * wc
+    p[L.P_DT_PWM] = 1.0 / act.pwm_frequency
+    p[L.P_TRACK_BW] = 2.0 * math.pi * act.tracking_bandwidth
+    p[L.P_TAMB] = act.ambient_temperature
+    p[L.P_TAU_TH] = act.thermal_time_constant
+    p[L.P_TMAX] = act.winding_temperature_max
+    p[L.P_TDERATE] = act.derate_start_temperature
+
+    kt = 1.5 * act.pole_pairs * act.flux_linkage
+    preload = _design_spring_preloads(v)
+    r0 = _unloaded_tyre_radius(v)
+    for i in range(4):
+        ax = v.axle(i)
+        left = i % 2 == 0
+        p[L.C_X + i] = c.a_front if i < 2 else -c.b_rear
+        p[L.C_Y + i] = (0.5 if left else -0.5) * ax.track
+        p[L.C_MU + i] = ax.unsprung_mass
+        p[L.C_KS + i] = ax.spring_rate
+        p[L.C_FPRE + i] = preload[i]
+        rho = ax.damper_rebound_ratio
+        p[L.C_CB + i] = 2.0 * ax.damping / (1.0 + rho)   # bump/rebound average = equivalent
+        p[L.C_CR + i] = rho * p[L.C_CB + i]
+        p[L.C_VK + i] = ax.damper_knee_speed
+        p[L.C_HSR + i] = ax.damper_high_speed_ratio
+        p[L.C_GAPB + i] = ax.bump_stop_gap
+        p[L.C_GAPR + i] = ax.rebound_stop_gap
+        p[L.C_K1 + i] = ax.stop_k1
+        p[L.C_K3 + i] = ax.stop_k3
+        p[L.C_KARB + i] = ax.anti_roll_bar if v.configuration.anti_roll_bars else 0.0
+        p[L.C_HRC + i] = ax.roll_centre_height
+        p[L.C_RW + i] = ax.wheel_radius
+        p[L.C_R0 + i] = r0[i]
+        p[L.C_IW + i] = ax.wheel_inertia
+        p[L.C_KT + i] = ax.tyre_stiffness
+        p[L.C_CT + i] = ax.tyre_damping
+        p[L.C_TB + i] = ax.brake_torque_max
+        p[L.C_DSHARE + i] = ax.drive_split / 2.0
+        p[L.C_CAD + i] = v.aero.downforce_front if i < 2 else v.aero.downforce_rear
+        p[L.C_TCONT + i] = ax.lss_torque_continuous
+        p[L.C_TPEAK + i] = ax.lss_torque_peak
+        i_cont = ax.lss_torque_continuous / (act.gear_ratio * kt)
+        # continuous current holds the winding exactly at its maximum temperature
+        p[L.C_RTH + i] = (act.winding_temperature_max - act.ambient_temperature) / (
+            1.5 * act.phase_resistance * i_cont**2)
+    return p
+
+
+def static_state(v: Vehicle, p: np.ndarray, speed: float = 0.0) -> np.ndarray:
+    """State at static equilibrium (no aero, straight ahead) rolling at ``speed`` [m/s].
+
+    Solved from the corner force balance: springs carry the sprung weight (payload
+    variants deflect them from design height), tyres carry sprung plus unsprung.
+    """
+    x = np.zeros(L.N_STATE)
+    loads = corner_static_loads(v)
+    s = np.empty(4)
+    for i in range(4):
+        mu = p[L.C_MU + i]
+        fz = loads[i] + mu * G
+        x[L.ZU + i] = p[L.C_R0 + i] - fz / p[L.C_KT + i]
+        s[i] = (loads[i] - p[L.C_FPRE + i]) / p[L.C_KS + i]
+    # body corner height change = wheel-centre change - compression; solve heave/pitch
+    dzc = np.array([x[L.ZU + i] - p[L.C_RW + i] - s[i] for i in range(4)])
+    zf, zr = 0.5 * (dzc[0] + dzc[1]), 0.5 * (dzc[2] + dzc[3])
+    a, b = p[L.C_X], -p[L.C_X + 2]
+    sin_th = (zf - zr) / (a + b)
+    x[L.THETA] = math.asin(sin_th)
+    x[L.Z] = zf - a * sin_th
+    x[L.VX] = speed
+    for i in range(4):
+        x[L.OMEGA + i] = speed / p[L.C_RW + i]
+    return x
+
+
+def initial_actuator_state(p: np.ndarray) -> np.ndarray:
+    act = np.zeros((4, L.N_ACT))
+    act[:, L.A_TEMP] = p[L.P_TAMB]
+    return act
+
+
+@dataclass
+class PlantStep:
+    """What one call of ``Plant.step`` returns: the outputs at the end of the step."""
+
+    ok: bool
+
+
+class Plant:
+    """Vehicle + actuators with their state; ``step`` advances by whole plant steps."""
+
+    def __init__(self, vehicle: Vehicle, dt: float = 1e-3, actuator_model: str = "pmsm",
+                 speed: float = 0.0):
+        if not 1e-5 <= dt <= 2e-3:
+            raise InputError(f"dt: {dt} s outside [1e-5, 2e-3] (the model is calibrated at <= 1 ms)")
+        if not 0.0 <= speed <= vehicle.tyre.max_speed:
+            raise InputError(f"speed: {speed} m/s outside the tyre model's range "
+                             f"[0, {vehicle.tyre.max_speed}]")
+        self.vehicle = vehicle
+        self.dt = dt
+        self.p = pack(vehicle, actuator_model)
+        self.x = static_state(vehicle, self.p, speed)
+        self.act = initial_actuator_state(self.p)
+        self.aux = np.zeros(L.N_AUX)
+        self.u = np.zeros(L.N_INPUT)
+        self.t_cmd = np.zeros(4)
+        self.t = 0.0
+        # populate aux at t = 0
+        advance(self.x, self.act, self.p, self.u, self.t_cmd, dt, 0, self.aux)
+
+    def set_inputs(self, steer_sw: float, throttle: float, brake: float,
+                   torque_cmd=(0.0, 0.0, 0.0, 0.0)) -> None:
+        """Driver inputs (steering-wheel angle [rad], pedals 0..1) and the four LSS
+        torque commands [N m]. Non-finite values are refused."""
+        t0, t1, t2, t3 = torque_cmd
+        if not math.isfinite(steer_sw + throttle + brake + t0 + t1 + t2 + t3):
+            raise InputError(f"non-finite plant input: steer={steer_sw}, throttle={throttle}, "
+                             f"brake={brake}, torque_cmd={tuple(torque_cmd)}")
+        self.u[L.U_STEER] = steer_sw
+        self.u[L.U_THROTTLE] = min(max(throttle, 0.0), 1.0)
+        self.u[L.U_BRAKE] = min(max(brake, 0.0), 1.0)
+        tc = self.t_cmd
+        tc[0], tc[1], tc[2], tc[3] = t0, t1, t2, t3
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` plant steps; raise DivergenceError on a non-finite state."""
+        ok = advance(self.x, self.act, self.p, self.u, self.t_cmd, self.dt, n, self.aux)
+        if not ok:
+            bad = [L.STATE_NAMES[j] for j in range(L.N_STATE) if not np.isfinite(self.x[j])]
+            raise DivergenceError(
+                f"state diverged near t = {self.t:.4f} s (last finite state kept; "
+                f"roll={math.degrees(self.x[L.PHI]):.1f} deg, vx={self.x[L.VX]:.2f} m/s{', ' + ', '.join(bad) if bad else ''})")
+        self.t += n * self.dt
+
+
+def mechanical_energy(p: np.ndarray, x: np.ndarray) -> float:
+    """Total mechanical energy [J] of the vehicle model consistent with its
+    Lagrangian: kinetic (planar, sprung swing, heave, roll, pitch, yaw, unsprung,
+    wheels) + gravity + springs + anti-roll bars + stops + tyre vertical and the
+    tyre deflections behind the relaxed slips. Used to check the integrator and the
+    force bookkeeping with the dampers removed."""
+    from .model import stop_force  # noqa: F401 (documents where the stop law lives)
+    ms, m, hphi, hth = p[L.P_MS], p[L.P_M], p[L.P_HPHI], p[L.P_HTHETA]
+    phi, th, dphi, dth = x[L.PHI], x[L.THETA], x[L.DPHI], x[L.DTHETA]
+    vx, vy = x[L.VX], x[L.VY]
+    xs_dot = -hth * math.cos(th) * dth
+    ys_dot = -hphi * math.cos(phi) * dphi
+    m_rest = m - ms
+    ke = 0.5 * m_rest * (vx**2 + vy**2) + 0.5 * ms * ((vx + xs_dot) ** 2 + (vy + ys_dot) ** 2)
+    ke += 0.5 * ms * x[L.VZ] ** 2 + 0.5 * p[L.P_IXX] * dphi**2 + 0.5 * p[L.P_IYY] * dth**2
+    ke += 0.5 * p[L.P_IZZ] * x[L.R] ** 2
+    pe = ms * G * (x[L.Z] + hphi * math.cos(phi) + hth * math.cos(th))
+    for i in range(4):
+        mu = p[L.C_MU + i]
+        ke += 0.5 * mu * x[L.VZU + i] ** 2 + 0.5 * p[L.C_IW + i] * x[L.OMEGA + i] ** 2
+        pe += mu * G * x[L.ZU + i]
+        s = _compression(p, x, i)
+        pe += p[L.C_FPRE + i] * s + 0.5 * p[L.C_KS + i] * s * s
+        pe += _stop_energy(p, i, s)
+        d = p[L.C_R0 + i] - x[L.ZU + i]
+        if d > 0:
+            pe += 0.5 * p[L.C_KT + i] * d * d
+        fz = max(p[L.C_KT + i] * d, 0.0)
+        pe += _slip_energy(p, x[L.KAPPA + i], x[L.ALPHA + i], fz)
+    for i in (0, 2):
+        ds = _compression(p, x, i) - _compression(p, x, i + 1)
+        t = p[L.C_Y + i] - p[L.C_Y + i + 1]
+        pe += 0.5 * p[L.C_KARB + i] * (ds / t) ** 2
+    return ke + pe
+
+
+def _compression(p, x, i) -> float:
+    dzc = x[L.Z] + p[L.C_X + i] * math.sin(x[L.THETA]) + p[L.C_Y + i] * math.sin(x[L.PHI])
+    return (x[L.ZU + i] - p[L.C_RW + i]) - dzc
+
+
+def _stop_energy(p, i, s) -> float:
+    k1, k3 = p[L.C_K1 + i], p[L.C_K3 + i]
+    if s > p[L.C_GAPB + i]:
+        d = s - p[L.C_GAPB + i]
+    elif s < -p[L.C_GAPR + i]:
+        d = -s - p[L.C_GAPR + i]
+    else:
+        return 0.0
+    return 0.5 * k1 * d * d + 0.25 * k3 * d**4
+
+
+def _slip_energy(p, kappa, alpha, fz, n: int = 32) -> float:
+    """Energy in the tyre's deflection behind the relaxed slips: sigma * int F d(slip)
+    (at standstill the slip states are deflections / sigma). Simpson's rule."""
+    def integral(f, hi):
+        if hi == 0.0:
+            return 0.0
+        xs = np.linspace(0.0, hi, n + 1)
+        ys = np.array([f(v) for v in xs])
+        w = np.ones(n + 1)
+        w[1:-1:2], w[2:-1:2] = 4, 2
+        return float((hi / n / 3.0) * np.dot(w, ys))
+
+    ex = integral(lambda k: magic_formula(p, k, 0.0, fz)[0], kappa) * p[L.P_SIGX]
+    ey = integral(lambda a: magic_formula(p, 0.0, a, fz)[1], alpha) * p[L.P_SIGY]
+    return ex + ey

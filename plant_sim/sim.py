@@ -1,0 +1,188 @@
+"""Batch runner: ``simulate(vehicle, manoeuvre, controller=None) -> Result``.
+
+The loop owns time. Every control period it asks the manoeuvre's driver program
+for steering and pedals, samples the sensors, asks the controller (any object
+with ``update(measurements, t)`` returning four LSS torques [N m], or an object
+with a ``total`` attribute holding them) and advances the compiled plant by whole
+plant steps. With ``controller=None`` the actuators get zero torque.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from . import layout as L
+from .driver import Observation
+from .errors import DivergenceError, InputError
+from .events import Interval, RolloverDetector, lift_events
+from .params import Vehicle
+from .plant import Plant
+from .sensors import Measurements, SensorModel
+
+_C4 = [c.lower() for c in L.CORNERS]
+LOG_CHANNELS = (
+    ["t", "x", "y", "psi", "vx", "vy", "yaw_rate", "roll", "pitch", "roll_rate", "pitch_rate",
+     "z", "ax", "ay", "az", "delta", "steer", "throttle", "brake"]
+    + [f"{q}_{c}" for q in ("fz", "fx", "fy", "s", "lift", "t_cmd", "t_lss", "t_lim", "p_mech",
+                            "p_elec", "temp", "omega") for c in _C4]
+)
+_COL = {name: k for k, name in enumerate(LOG_CHANNELS)}
+_Q4 = {q: _COL[f"{q}_fl"] for q in ("fz", "fx", "fy", "s", "lift", "t_cmd", "t_lss", "t_lim",
+                                     "p_mech", "p_elec", "temp", "omega")}
+_FZ, _FX, _FY, _S, _LIFT, _TCMD, _TLSS, _TLIM, _PM, _PE, _TEMP, _OM = (
+    _Q4[q] for q in ("fz", "fx", "fy", "s", "lift", "t_cmd", "t_lss", "t_lim", "p_mech", "p_elec",
+                     "temp", "omega"))
+
+
+@njit(cache=True)
+def _fill_row(row, t, x, aux, act, p, u, t_cmd):
+    row[0] = t
+    row[1] = x[L.X]
+    row[2] = x[L.Y]
+    row[3] = x[L.PSI]
+    row[4] = x[L.VX]
+    row[5] = x[L.VY]
+    row[6] = x[L.R]
+    row[7] = x[L.PHI]
+    row[8] = x[L.THETA]
+    row[9] = x[L.DPHI]
+    row[10] = x[L.DTHETA]
+    row[11] = x[L.Z]
+    row[12] = aux[L.O_AX]
+    row[13] = aux[L.O_AY]
+    row[14] = aux[L.O_AZ]
+    row[15] = aux[L.O_DELTA]
+    row[16] = u[L.U_STEER]
+    row[17] = u[L.U_THROTTLE]
+    row[18] = u[L.U_BRAKE]
+    for i in range(4):
+        row[_FZ + i] = aux[L.O_FZ + i]
+        row[_FX + i] = aux[L.O_FX + i]
+        row[_FY + i] = aux[L.O_FY + i]
+        row[_S + i] = aux[L.O_S + i]
+        row[_LIFT + i] = x[L.ZU + i] - p[L.C_R0 + i]
+        row[_TCMD + i] = t_cmd[i]
+        row[_TLSS + i] = aux[L.O_TLSS + i]
+        row[_TLIM + i] = aux[L.O_TLIM + i]
+        row[_PM + i] = aux[L.O_PMECH + i]
+        row[_PE + i] = aux[L.O_PELEC + i]
+        row[_TEMP + i] = act[i, L.A_TEMP]
+        row[_OM + i] = x[L.OMEGA + i]
+
+
+@dataclass
+class Result:
+    """A run: time series (``result["roll"]``, ``result.t``), events, metadata."""
+
+    vehicle: Vehicle
+    manoeuvre: object
+    controller: str
+    data: np.ndarray                       # [n, len(LOG_CHANNELS)]
+    events: list[Interval]
+    rolled_over: bool
+    rollover_time: float | None
+    wall_time: float
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.data[:, 0]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in _COL:
+            raise KeyError(f"unknown channel {name!r}; known: {', '.join(LOG_CHANNELS)}")
+        return self.data[:, _COL[name]]
+
+    def corners(self, quantity: str) -> np.ndarray:
+        """[n, 4] array of a per-corner quantity (fz, fx, fy, s, lift, t_cmd, ...)."""
+        k = _Q4[quantity]
+        return self.data[:, k:k + 4]
+
+    @property
+    def channels(self) -> dict[str, np.ndarray]:
+        return {name: self.data[:, k] for name, k in _COL.items()}
+
+    @property
+    def realtime_factor(self) -> float:
+        return float(self.t[-1] / self.wall_time) if self.wall_time > 0 else float("inf")
+
+    def save_npz(self, path) -> None:
+        np.savez_compressed(path, **self.channels, events=np.array(
+            [(e.kind, e.side, e.start, e.end) for e in self.events], dtype=object),
+            allow_pickle=False) if False else np.savez_compressed(path, **self.channels)
+
+    def save_csv(self, path) -> None:
+        np.savetxt(path, self.data, delimiter=",", header=",".join(LOG_CHANNELS), comments="")
+
+
+def _torques(out) -> tuple:
+    total = getattr(out, "total", out)
+    vals = tuple(float(v) for v in total)
+    if len(vals) != 4:
+        raise InputError(f"controller returned {len(vals)} torques, expected 4")
+    if not all(math.isfinite(v) for v in vals):
+        raise InputError(f"controller returned a non-finite torque command {vals}")
+    return vals
+
+
+def simulate(vehicle: Vehicle, manoeuvre, controller=None, *, dt: float = 1e-3,
+             control_period: float = 2e-3, actuator_model: str = "pmsm",
+             sensors: bool = True, seed: int = 0, stop_on_rollover: bool = True,
+             progress=None) -> Result:
+    """Run ``manoeuvre`` on ``vehicle`` with ``controller`` (None: zero torque).
+
+    ``sensors=False`` gives the controller noise-free, undelayed measurements.
+    ``progress``, if given, is called with the fraction done (0..1) now and then.
+    A diverging state raises DivergenceError; a non-finite controller output
+    raises InputError.
+    """
+    n_sub = int(round(control_period / dt))
+    if n_sub < 1 or abs(n_sub * dt - control_period) > 1e-9:
+        raise InputError(f"control_period: {control_period} s is not a whole number of plant steps of {dt} s")
+    plant = Plant(vehicle, dt, actuator_model, speed=manoeuvre.initial_speed)
+    program = manoeuvre.driver(vehicle, control_period)
+    sense = SensorModel(vehicle.sensors, control_period, seed, enabled=sensors) if controller else None
+    rollover = RolloverDetector(vehicle)
+    n = int(math.ceil(manoeuvre.duration / control_period)) + 1
+    data = np.zeros((n, len(LOG_CHANNELS)))
+    zero = (0.0, 0.0, 0.0, 0.0)
+    x, aux = plant.x, plant.aux
+    rolled, t_roll, k_end = False, None, n
+    wall0 = time.perf_counter()
+    for k in range(n):
+        t = k * control_period
+        cmd = program.command(t, Observation(x[L.VX], x[L.R], x[L.DPHI], aux[L.O_AY]))
+        torque = zero
+        if controller is not None:
+            meas = sense.sample(plant, cmd.steer, cmd.throttle, cmd.brake)
+            torque = _torques(controller.update(meas, t))
+        plant.set_inputs(cmd.steer, cmd.throttle, cmd.brake, torque)
+        _fill_row(data[k], t, x, aux, plant.act, plant.p, plant.u, plant.t_cmd)
+        lifted = (aux[L.O_FZ] <= 0 and aux[L.O_FZ + 2] <= 0) or (aux[L.O_FZ + 1] <= 0 and aux[L.O_FZ + 3] <= 0)
+        if rollover.check(x[L.PHI], x[L.DPHI], lifted):
+            rolled, t_roll = True, t
+            if stop_on_rollover:
+                k_end = k + 1
+                break
+        if k == n - 1:
+            break
+        try:
+            plant.step(n_sub)
+        except DivergenceError as exc:
+            raise DivergenceError(f"{manoeuvre.name}: {exc}") from None
+        if progress is not None and k % 500 == 0:
+            progress(k / n)
+    wall = time.perf_counter() - wall0
+    data = data[:k_end]
+    name = type(controller).__name__ if controller is not None else "none"
+    events = lift_events(data[:, 0], data[:, _FZ:_FZ + 4], data[:, _LIFT:_LIFT + 4])
+    if progress is not None:
+        progress(1.0)
+    return Result(vehicle, manoeuvre, name, data, events, rolled, t_roll, wall,
+                  meta={"dt": dt, "control_period": control_period, "actuator_model": actuator_model,
+                        "seed": seed, "sensors": sensors})
