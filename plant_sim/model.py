@@ -18,7 +18,9 @@ Lagrangian (the energy test checks it):
   view). Their vertical components (jacking, anti-dive/anti-lift) load heave
   and the unsprung masses; the lateral/longitudinal components act on the
   planar motion. The unsprung masses' own inertia moment (m_u a R_w) is carried
-  to the tyres, so steady load transfer is exactly eqs. (3)-(4) of the paper.
+  to the tyres, so steady load transfer is eqs. (3)-(4) of the paper plus the
+  couple of the tyres' lateral deflection (contact patches shift inward by
+  Fy / k_lat, which lowers the two-wheel-lift threshold as on a real car).
 * Tyres: Magic Formula with load-dependent friction and cornering stiffness,
   MF 5.2 combined-slip weighting, first-order relaxation written on the tyre
   deflection (so it stays regular at standstill), vertical force
@@ -213,6 +215,14 @@ def rhs(x, u, t_lss, p, dx, aux):
         sum_fy += fy
         mz += xi * fy - yi * fx
 
+    # tyre lateral deflection moves each contact patch by Fy / k_lat (k_lat = C_alpha /
+    # sigma_y, the stiffness behind the relaxation model): an overturning couple per
+    # axle that the suspension links pass on to the tyres (it lowers the lift-off
+    # threshold below the rigid t / 2h).
+    k_lat = p[P_PKY1] * p[P_FZ0] * math.sin(2.0 * math.atan(1.0 / p[P_PKY2])) / p[P_SIGY]
+    m_defl_f = (fzs[0] * fys[0] + fzs[1] * fys[1]) / k_lat
+    m_defl_r = (fzs[2] * fys[2] + fzs[3] * fys[3]) / k_lat
+
     drag = p[P_DRAG] * vx * abs(vx)
     # quasi-static accelerations for the unsprung inertia share of the link forces
     ax_qs = (sum_fx - drag) / m
@@ -244,7 +254,8 @@ def rhs(x, u, t_lss, p, dx, aux):
         f_susp += f_pals
         f_aero = -0.5 * p[C_CAD + i] * v2
         # linkage vertical components: roll-centre (front view), pitch-centre (side view)
-        f_jack = -((fys[i] - mu * ay_qs) * p[C_HRC + i] + mu * ay_qs * rw) / yi
+        m_defl = m_defl_f if i < 2 else m_defl_r
+        f_jack = -((fys[i] - mu * ay_qs) * p[C_HRC + i] + mu * ay_qs * rw + 0.5 * m_defl) / yi
         f_anti = -((fxs[i] - mu * ax_qs) * p[P_HPC] + mu * ax_qs * rw) / xi
         qz += f_susp + f_aero + f_jack + f_anti
         qphi += (f_susp + f_aero + f_anti) * yi * cphi
