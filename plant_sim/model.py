@@ -17,10 +17,13 @@ Lagrangian (the energy test checks it):
   action pass through the roll centre (front view) and the pitch centre (side
   view). Their vertical components (jacking, anti-dive/anti-lift) load heave
   and the unsprung masses; the lateral/longitudinal components act on the
-  planar motion. The unsprung masses' own inertia moment (m_u a R_w) is carried
-  to the tyres, so steady load transfer is eqs. (3)-(4) of the paper plus the
-  couple of the tyres' lateral deflection (contact patches shift inward by
-  Fy / k_lat, which lowers the two-wheel-lift threshold as on a real car).
+  planar motion. The matching kinematics -- the contact patch scrubs by
+  h_rc / y per unit of wheel travel relative to the roll axis -- make these
+  linkage forces workless, so the model conserves energy. The unsprung masses'
+  horizontal inertia is carried at the roll-centre height (not at R_w as in
+  eq. (4): -1.7 % of the load transfer). The tyres' lateral deflection shifts
+  each contact patch inward by Fy / k_lat; its overturning couple (+6 % of the
+  load transfer at 4 m/s^2) lowers the two-wheel-lift threshold as on a real car.
 * Tyres: Magic Formula with load-dependent friction and cornering stiffness,
   MF 5.2 combined-slip weighting, first-order relaxation written on the tyre
   deflection (so it stays regular at standstill), vertical force
@@ -157,6 +160,15 @@ def rhs(x, u, t_lss, p, dx, aux):
     t_drive = drive_torque_total(p, u[U_THROTTLE], omega_mean)
     v2 = vx * vx
 
+    # corner kinematics: suspension compression and its rate
+    ss = np.empty(4)
+    sds = np.empty(4)
+    for i in range(4):
+        xi = p[C_X + i]
+        yi = p[C_Y + i]
+        ss[i] = (x[ZU + i] - p[C_RW + i]) - (x[Z] + xi * sth + yi * sphi)
+        sds[i] = x[VZU + i] - (x[VZ] + xi * cth * dth + yi * cphi * dphi)
+
     fxs = np.empty(4)
     fys = np.empty(4)
     fzs = np.empty(4)
@@ -175,9 +187,13 @@ def rhs(x, u, t_lss, p, dx, aux):
             if fz < 0.0:
                 fz = 0.0
         fzs[i] = fz
-        # contact-point velocity in the wheel frame
-        vcx = vx - r * yi
-        vcy = vy + r * xi
+        # contact-point velocity in the wheel frame, with the scrub that the
+        # roll-centre / pitch-centre geometry gives to suspension travel (this is
+        # what makes the linkage forces below workless)
+        # (body roll about the roll axis scrubs nothing: that defines the roll centre)
+        heave_i = x[VZU + i] - x[VZ]
+        vcx = vx - r * yi + p[P_HPC] / xi * (heave_i - yi * cphi * dphi)
+        vcy = vy + r * xi + p[C_HRC + i] / yi * (heave_i - xi * cth * dth)
         if i < 2:
             vwx = vcx * cd + vcy * sd
             vwy = -vcx * sd + vcy * cd
@@ -224,9 +240,6 @@ def rhs(x, u, t_lss, p, dx, aux):
     m_defl_r = (fzs[2] * fys[2] + fzs[3] * fys[3]) / k_lat
 
     drag = p[P_DRAG] * vx * abs(vx)
-    # quasi-static accelerations for the unsprung inertia share of the link forces
-    ax_qs = (sum_fx - drag) / m
-    ay_qs = sum_fy / m
 
     qz = -ms * g
     qphi = 0.0
@@ -235,18 +248,14 @@ def rhs(x, u, t_lss, p, dx, aux):
         xi = p[C_X + i]
         yi = p[C_Y + i]
         mu = p[C_MU + i]
-        rw = p[C_RW + i]
-        # corner kinematics
-        dzc = x[Z] + xi * sth + yi * sphi
-        dzc_dot = x[VZ] + xi * cth * dth + yi * cphi * dphi
-        s = (x[ZU + i] - rw) - dzc
-        sdot = x[VZU + i] - dzc_dot
+        s = ss[i]
+        sdot = sds[i]
         # suspension force on the body (up +)
         f_susp = p[C_FPRE + i] + p[C_KS + i] * s
         f_susp += damper_force(sdot, p[C_CB + i], p[C_CR + i], p[C_VK + i], p[C_HSR + i])
         f_susp += stop_force(s, p[C_GAPB + i], p[C_GAPR + i], p[C_K1 + i], p[C_K3 + i])
         j = i + 1 if i % 2 == 0 else i - 1          # the other corner of this axle
-        s_other = (x[ZU + j] - rw) - (x[Z] + p[C_X + j] * sth + p[C_Y + j] * sphi)
+        s_other = ss[j]
         track = yi - p[C_Y + j]                      # signed: + for left corners
         f_susp += p[C_KARB + i] * (s - s_other) / (track * track)
         b = beta(p, s)
@@ -255,8 +264,8 @@ def rhs(x, u, t_lss, p, dx, aux):
         f_aero = -0.5 * p[C_CAD + i] * v2
         # linkage vertical components: roll-centre (front view), pitch-centre (side view)
         m_defl = m_defl_f if i < 2 else m_defl_r
-        f_jack = -((fys[i] - mu * ay_qs) * p[C_HRC + i] + mu * ay_qs * rw + 0.5 * m_defl) / yi
-        f_anti = -((fxs[i] - mu * ax_qs) * p[P_HPC] + mu * ax_qs * rw) / xi
+        f_jack = -(fys[i] * p[C_HRC + i] + 0.5 * m_defl) / yi
+        f_anti = -(fxs[i] * p[P_HPC]) / xi
         qz += f_susp + f_aero + f_jack + f_anti
         qphi += (f_susp + f_aero + f_anti) * yi * cphi
         qth += (f_susp + f_aero + f_jack) * xi * cth

@@ -1,0 +1,99 @@
+"""plant-sim: run the paper's manoeuvres on the simulated PALS SUV.
+
+  plant-sim run --manoeuvre step-steer --config passive --out runs/ss
+  plant-sim run --manoeuvre fishhook --mes-mph 40 --config pals
+  plant-sim list
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from .errors import PlantSimError
+
+
+def _manoeuvre_options(args) -> dict:
+    opts = {}
+    if args.manoeuvre == "fishhook":
+        opts["mes_mph"] = args.mes_mph
+        opts["payload"] = args.payload
+    if args.manoeuvre == "sinusoid":
+        opts["frequency"] = args.frequency
+        opts["amplitude"] = math.radians(args.amplitude_deg)
+    return opts
+
+
+def cmd_run(args) -> int:
+    from rich.console import Console
+
+    from .manoeuvres import get_manoeuvre
+    from .params import load_vehicle
+    from .plot import plot_run
+    from .sim import simulate
+    from .summary import print_summary, summarize
+
+    console = Console()
+    vehicle = load_vehicle(args.config, args.payload)
+    man = get_manoeuvre(args.manoeuvre, **_manoeuvre_options(args))
+    with console.status(f"simulating {man.name} ({man.duration:.1f} s) ..."):
+        result = simulate(vehicle, man, actuator_model=args.actuator_model, seed=args.seed)
+    summary = summarize(result)
+    print_summary(summary, console)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        result.save_npz(out / "timeseries.npz")
+        if args.csv:
+            result.save_csv(out / "timeseries.csv")
+        plot_run([result], out / "plot.png")
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+        console.print(f"wrote {out / 'timeseries.npz'}, {out / 'plot.png'}, {out / 'summary.json'}")
+    return 0
+
+
+def cmd_list(args) -> int:
+    from .manoeuvres import MANOEUVRES
+    from .params import configuration_names, payload_names
+
+    print("manoeuvres:     " + ", ".join(MANOEUVRES))
+    print("configurations: " + ", ".join(configuration_names()))
+    print("payloads:       " + ", ".join(payload_names()))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="plant-sim", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run one manoeuvre and print its summary")
+    run.add_argument("--manoeuvre", "-m", default="step-steer", help="see `plant-sim list`")
+    run.add_argument("--config", "-c", default="passive", help="passive or pals")
+    run.add_argument("--payload", default="nominal", help="nominal, light (-11 %%) or heavy (+11 %%)")
+    run.add_argument("--actuator-model", default="pmsm", help="pmsm or first-order")
+    run.add_argument("--mes-mph", type=float, default=50.0, help="fishhook entrance speed")
+    run.add_argument("--frequency", type=float, default=0.6, help="sinusoid frequency [Hz]")
+    run.add_argument("--amplitude-deg", type=float, default=20.0, help="sinusoid steering-wheel amplitude")
+    run.add_argument("--seed", type=int, default=0, help="sensor noise seed")
+    run.add_argument("--out", "-o", help="folder for timeseries.npz, plot.png, summary.json")
+    run.add_argument("--csv", action="store_true", help="also write timeseries.csv")
+    run.set_defaults(func=cmd_run)
+    ls = sub.add_parser("list", help="list manoeuvres, configurations and payloads")
+    ls.set_defaults(func=cmd_list)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except PlantSimError as exc:
+        print(f"plant-sim: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

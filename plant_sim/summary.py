@@ -1,0 +1,66 @@
+"""The figures a person wants from one run, as a flat dict (and a rich table)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import metrics
+from .sim import Result
+
+DEG = 180.0 / math.pi
+
+
+def summarize(r: Result) -> dict:
+    """Outcome, attitude statistics over the manoeuvre's first window, peaks,
+    lift-off intervals, actuator use and run speed."""
+    man = r.manoeuvre
+    name, window = next(iter(man.windows.items()))
+    t = r.t
+    out = {
+        "manoeuvre": man.name,
+        "configuration": r.vehicle.configuration.name,
+        "payload": r.vehicle.payload,
+        "controller": r.controller,
+        "outcome": "rollover" if r.rolled_over else "survived",
+        "rollover_time_s": r.rollover_time,
+        "window": f"{name} {window[0]:.2f}-{min(window[1], t[-1]):.2f} s",
+    }
+    for sig in ("roll", "pitch"):
+        s = metrics.stats(t, r[sig] * DEG, window)
+        out.update({f"{sig}_rms_deg": s["rms"], f"{sig}_peak_deg": s["peak"], f"{sig}_mean_deg": s["mean"]})
+    out["ay_peak"] = metrics.peak(r["ay"])
+    out["ax_peak"] = metrics.peak(r["ax"])
+    out["speed_end_kmh"] = float(r["vx"][-1] * 3.6)
+    ltr = metrics.load_transfer_ratio(r.corners("fz"))
+    out["ltr_peak"] = metrics.peak(ltr)
+    out["two_wheel_lifts"] = [(e.side, round(e.start, 3), round(e.end, 3))
+                              for e in r.events if e.kind == "two-wheel-lift"]
+    out["tip_ups"] = [(e.side, round(e.start, 3), round(e.end, 3)) for e in r.events if e.kind == "tip-up"]
+    if r.vehicle.configuration.actuators:
+        tl = r.corners("t_lss")
+        out["torque_peak_nm"] = float(np.max(np.abs(tl)))
+        e = metrics.energy(t, r.corners("p_elec"))
+        out["actuator_energy_drawn_j"] = e["drawn"]
+        out["actuator_peak_power_w"] = e["peak_power"]
+        out["winding_temp_max_c"] = float(np.max(r.corners("temp")))
+    out["simulated_s"] = float(t[-1])
+    out["wall_s"] = r.wall_time
+    out["realtime_factor"] = r.realtime_factor
+    return out
+
+
+def print_summary(summary: dict, console=None) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = console or Console()
+    table = Table(title=f"{summary['manoeuvre']} - {summary['configuration']} / {summary['controller']}")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    for k, v in summary.items():
+        if isinstance(v, float):
+            v = f"{v:.4g}"
+        table.add_row(k, str(v))
+    console.print(table)

@@ -1,0 +1,13 @@
+import pytest
+
+from plant_sim.params import load_vehicle
+
+
+@pytest.fixture(scope="session")
+def passive():
+    return load_vehicle("passive")
+
+
+@pytest.fixture(scope="session")
+def pals():
+    return load_vehicle("pals")
