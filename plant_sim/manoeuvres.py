@@ -146,6 +146,44 @@ class BrakeInTurn:
 
 
 @dataclass(frozen=True)
+class ConstantDeceleration:
+    """Straight line from ``speed``, braking at ``decel`` (speed PI on a ramp) to
+    ``v_end``: the paper's calibration run for the ax part of the compensation."""
+
+    speed: float = 100 * KMH
+    decel: float = 5.0
+    v_end: float = 10 * KMH
+    t_brake: float = 2.0
+    name: str = "constant-deceleration"
+
+    @property
+    def initial_speed(self) -> float:
+        return self.speed
+
+    @property
+    def duration(self) -> float:
+        return self.t_brake + (self.speed - self.v_end) / self.decel
+
+    @property
+    def windows(self) -> dict:
+        return {"braking": (self.t_brake + 1.0, self.duration)}
+
+    def driver(self, vehicle, dt):
+        m = self
+
+        class Program(DriverProgram):
+            def command(self, t, obs):
+                if t < m.t_brake:
+                    v_ref, a_ref = m.speed, 0.0
+                else:
+                    v_ref, a_ref = max(m.speed - m.decel * (t - m.t_brake), m.v_end), -m.decel
+                th, br = self.speed.command(v_ref, a_ref, obs.speed, self.dt)
+                return DriverCommand(0.0, th, br)
+
+        return Program(vehicle, dt)
+
+
+@dataclass(frozen=True)
 class AccelerationBraking:
     """Pure longitudinal: 1 -> 100 km/h in 6.5 s, 2 s cruise, emergency stop."""
 
@@ -381,6 +419,7 @@ MANOEUVRES = {
     "slowly-increasing-steer": lambda **kw: slowly_increasing_steer(**kw),
     "brake-in-turn": lambda **kw: BrakeInTurn(**kw),
     "accel-brake": lambda **kw: AccelerationBraking(**kw),
+    "constant-deceleration": lambda **kw: ConstantDeceleration(**kw),
     "fishhook": lambda **kw: make_fishhook(**kw),
     "sinusoid": lambda **kw: Sinusoid(**kw),
     "standstill": lambda **kw: Standstill(**kw),

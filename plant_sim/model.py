@@ -60,13 +60,13 @@ from .layout import (
 _EPS_FZ = 1.0  # [N] below this a tyre transmits no force
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def beta(p, s):
     """PALS leverage [N per N m] at compression ``s`` [m]: beta0 + beta1 s + beta2 s^2."""
     return p[P_BETA0] + p[P_BETA1] * s + p[P_BETA2] * s * s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def damper_force(v, c_bump, c_rebound, v_knee, hs_ratio):
     """Digressive damper force [N] (positive pushes the body up) at compression rate v [m/s]."""
     c = c_bump if v >= 0.0 else c_rebound
@@ -78,7 +78,7 @@ def damper_force(v, c_bump, c_rebound, v_knee, hs_ratio):
     return f if v >= 0.0 else -f
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def stop_force(s, gap_bump, gap_rebound, k1, k3):
     """Bump (s > gap) / rebound (s < -gap) stop force [N], positive pushes the body up."""
     if s > gap_bump:
@@ -90,7 +90,7 @@ def stop_force(s, gap_bump, gap_rebound, k1, k3):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def magic_formula(p, kappa, alpha, fz):
     """Combined-slip Magic Formula: (Fx, Fy) [N] in the wheel frame for slip ratio
     ``kappa``, lateral slip ``alpha`` (tan of the slip angle; Fy has its sign) and
@@ -120,7 +120,7 @@ def magic_formula(p, kappa, alpha, fz):
     return gxa * fx0, gyk * fy0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def drive_torque_total(p, throttle, omega_mean):
     """Total drive torque at the wheels [N m]: torque- then power-limited."""
     t = throttle * p[P_TDRIVE]
@@ -130,7 +130,7 @@ def drive_torque_total(p, throttle, omega_mean):
     return t
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(x, u, t_lss, p, dx, aux):
     """Time derivative of the vehicle state ``x`` into ``dx``; forces and
     accelerations into ``aux`` (layout O_*). ``u`` = steering-wheel angle [rad],
@@ -331,7 +331,7 @@ def rhs(x, u, t_lss, p, dx, aux):
 # actuators
 # --------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def torque_limit(p, corner, temperature):
     """LSS torque limit [N m] at winding ``temperature``: peak below the derating
     start, falling linearly to continuous at the maximum winding temperature (where
@@ -347,7 +347,7 @@ def torque_limit(p, corner, temperature):
     return t_cont + (t_peak - t_cont) * w
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def actuator_step(p, act, t_cmd, rocker_rate, dt, t_out, aux):
     """Advance the four actuators over ``dt`` [s] with the rocker rates held.
 
@@ -435,7 +435,7 @@ def actuator_step(p, act, t_cmd, rocker_rate, dt, t_out, aux):
 # integration
 # --------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_step(x, u, t_lss, p, dt, aux):
     """One classical Runge-Kutta step of the vehicle state, in place."""
     n = x.shape[0]
@@ -458,7 +458,7 @@ def rk4_step(x, u, t_lss, p, dt, aux):
         x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance(x, act, p, u, t_cmd, dt, n_steps, aux):
     """Advance plant (vehicle + actuators) by ``n_steps`` steps of ``dt`` with inputs
     held. Returns False (state left at the last finite step) if the state diverges.

@@ -180,10 +180,45 @@ def static_state(v: Vehicle, p: np.ndarray, speed: float = 0.0) -> np.ndarray:
     sin_th = (zf - zr) / (a + b)
     x[L.THETA] = math.asin(sin_th)
     x[L.Z] = zf - a * sin_th
+    _settle(x, p)
     x[L.VX] = speed
     for i in range(4):
         x[L.OMEGA + i] = speed / p[L.C_RW + i]
     return x
+
+
+_STATIC_UNKNOWNS = (L.Z, L.THETA, L.PHI, L.ZU, L.ZU + 1, L.ZU + 2, L.ZU + 3)
+_STATIC_RESIDUALS = (L.VZ, L.DTHETA, L.DPHI, L.VZU, L.VZU + 1, L.VZU + 2, L.VZU + 3)
+
+
+def _settle(x: np.ndarray, p: np.ndarray, iterations: int = 6) -> None:
+    """Newton on heave, pitch, roll and wheel heights so that every acceleration is
+    zero at rest (the analytic guess misses the sprung mass's gravity moment about
+    the pitch centre when the springs differ front to rear)."""
+    from .model import rhs
+
+    u, t0 = np.zeros(L.N_INPUT), np.zeros(4)
+    dx, aux = np.zeros(L.N_STATE), np.zeros(L.N_AUX)
+    idx_q, idx_r = list(_STATIC_UNKNOWNS), list(_STATIC_RESIDUALS)
+
+    def residual(q):
+        x[idx_q] = q
+        rhs(x, u, t0, p, dx, aux)
+        return dx[idx_r].copy()
+
+    q = x[idx_q].copy()
+    for _ in range(iterations):
+        r0 = residual(q)
+        if np.max(np.abs(r0)) < 1e-12:
+            break
+        jac = np.empty((len(q), len(q)))
+        for j in range(len(q)):
+            h = 1e-7
+            qq = q.copy()
+            qq[j] += h
+            jac[:, j] = (residual(qq) - r0) / h
+        q = q - np.linalg.solve(jac, r0)
+    x[idx_q] = q
 
 
 def initial_actuator_state(p: np.ndarray) -> np.ndarray:

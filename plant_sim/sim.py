@@ -39,7 +39,7 @@ _FZ, _FX, _FY, _S, _LIFT, _TCMD, _TLSS, _TLIM, _PM, _PE, _TEMP, _OM = (
                      "temp", "omega"))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _fill_row(row, t, x, aux, act, p, u, t_cmd):
     row[0] = t
     row[1] = x[L.X]
