@@ -14,10 +14,10 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The main job. Until the CAN bench lands (issue 6) this runs the batch
-# closed loop of the plant: the 50 mph fishhook, passive vs unactuated PALS.
+# The main job. Until the CAN bench lands (issue 6) this runs the batch plant:
+# the 50 mph fishhook and the ISO step steer on the passive car.
 bench: $(STAMP)
-	$(VENV)/bin/plant-sim run --manoeuvre fishhook --mes-mph 50 --config passive --out runs/bench-passive
+	$(VENV)/bin/plant-sim run --manoeuvre fishhook --mes-mph 50 --config passive --out runs/bench-fishhook
 	$(VENV)/bin/plant-sim run --manoeuvre step-steer --config passive --out runs/bench-step-steer
 
 test: $(STAMP)

@@ -5,15 +5,17 @@ first-order output filter, then a transport delay -- seeded, so a run is
 reproducible. Conventions (the product's, used on the bus too): x forward, y
 left, z up; roll positive right side down, pitch positive nose up; roll rate is
 about x, pitch rate nose-up positive, yaw rate about z. Accelerometers give
-specific force (gravity included: +9.81 m/s^2 on z at rest).
+specific force (gravity included: +9.81 m/s^2 on z at rest). The per-sample
+work is compiled (numba): the plant runs as a 1 kHz node.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from . import layout as L
 from .params import Sensors
@@ -21,8 +23,7 @@ from .params import Sensors
 G = 9.81
 
 
-@dataclass(frozen=True)
-class Measurements:
+class Measurements(NamedTuple):
     """One sample of every sensor, SI units (m/s^2, rad, rad/s, m, 0..1, m/s, N m)."""
 
     accel_x: float
@@ -48,32 +49,28 @@ class Measurements:
     meas_torque_rr: float
 
 
-CHANNELS = tuple(f.name for f in fields(Measurements))
+CHANNELS = Measurements._fields
 _IDX = {name: k for k, name in enumerate(CHANNELS)}
+N_CHANNELS = len(CHANNELS)
 
 
-def specific_force(ax: float, ay: float, az: float, roll: float, pitch: float) -> tuple:
-    """Specific force in body axes from the CG's acceleration in yaw-frame axes.
-
-    Body attitude R = Ry(-pitch) Rx(roll) in the yaw frame (pitch nose up +);
-    f_body = R^T (a + g e_z).
-    """
-    fx_w, fy_w, fz_w = ax, ay, az + G
-    a = -pitch  # ISO pitch angle (nose down +)
+@njit(cache=True, error_model="numpy")
+def specific_force(ax, ay, az, roll, pitch):
+    """Specific force in body axes from the CG's acceleration in yaw-frame axes:
+    f_body = R^T (a + g e_z) with R = Ry(-pitch) Rx(roll) (pitch nose up +)."""
+    fz_w = az + G
+    a = -pitch
     ca, sa = math.cos(a), math.sin(a)
-    # Ry(a)^T
-    x1 = ca * fx_w - sa * fz_w
-    y1 = fy_w
-    z1 = sa * fx_w + ca * fz_w
+    x1 = ca * ax - sa * fz_w
+    z1 = sa * ax + ca * fz_w
     cr, sr = math.cos(roll), math.sin(roll)
-    # Rx(roll)^T
-    return x1, cr * y1 + sr * z1, -sr * y1 + cr * z1
+    return x1, cr * ay + sr * z1, -sr * ay + cr * z1
 
 
-def body_rates(roll: float, pitch: float, roll_rate: float, pitch_rate: float,
-               yaw_rate: float) -> tuple:
+@njit(cache=True, error_model="numpy")
+def body_rates(roll, pitch, roll_rate, pitch_rate, yaw_rate):
     """Gyro rates (roll rate, nose-up pitch rate, yaw rate) from Euler-angle rates
-    (ZYX sequence, ISO pitch = -pitch)."""
+    (ZYX sequence with the ISO pitch angle = -pitch)."""
     a, da = -pitch, -pitch_rate
     p = roll_rate - yaw_rate * math.sin(a)
     q = da * math.cos(roll) + yaw_rate * math.cos(a) * math.sin(roll)
@@ -81,19 +78,47 @@ def body_rates(roll: float, pitch: float, roll_rate: float, pitch_rate: float,
     return p, -q, r
 
 
+@njit(cache=True, error_model="numpy")
+def _truth(x, aux, p, steer, steer_rate, throttle, brake, y):
+    roll, pitch = x[L.PHI], x[L.THETA]
+    y[0], y[1], y[2] = specific_force(aux[L.O_AX], aux[L.O_AY], aux[L.O_AZ], roll, pitch)
+    y[3], y[4], y[5] = body_rates(roll, pitch, x[L.DPHI], x[L.DTHETA], x[L.R])
+    y[6] = roll
+    y[7] = pitch
+    speed = 0.0
+    for i in range(4):
+        y[8 + i] = aux[L.O_S + i]
+        y[17 + i] = aux[L.O_TLSS + i]
+        speed += 0.25 * x[L.OMEGA + i] * p[L.C_RW + i]
+    y[12] = steer
+    y[13] = steer_rate
+    y[14] = throttle
+    y[15] = brake
+    y[16] = abs(speed)
+
+
+@njit(cache=True, error_model="numpy")
+def _update(y, draw, bias, noise, alpha, filtered, buffer, head, delay, out):
+    n = y.shape[0]
+    depth = buffer.shape[0]
+    for k in range(n):
+        v = y[k] + bias[k] + noise[k] * draw[k]
+        filtered[k] += alpha[k] * (v - filtered[k])
+        buffer[head, k] = filtered[k]
+        out[k] = buffer[(head - delay[k]) % depth, k]
+
+
 class SensorModel:
     """Samples the plant every ``dt`` [s] and returns ``Measurements``."""
 
+    _BLOCK = 4096   # noise draws generated per refill
+
     def __init__(self, params: Sensors, dt: float, seed: int = 0, enabled: bool = True):
         self.dt = dt
-        self.enabled = enabled
-        n = len(CHANNELS)
-        rng = np.random.default_rng(seed)
-        self._rng = rng
-        noise = np.zeros(n)
-        bias = np.zeros(n)
-        cutoff = np.full(n, np.inf)
-        delay = np.zeros(n)
+        n = N_CHANNELS
+        self._rng = np.random.default_rng(seed)
+        noise, bias = np.zeros(n), np.zeros(n)
+        cutoff, delay = np.full(n, np.inf), np.zeros(n)
         groups = {
             ("accel_x", "accel_y", "accel_z"): (params.accel_noise, params.accel_bias,
                                                  params.imu_filter_cutoff, params.imu_delay),
@@ -114,44 +139,36 @@ class SensorModel:
             for name in names:
                 k = _IDX[name]
                 noise[k], cutoff[k], delay[k] = nz, fc, dl
-                bias[k] = rng.normal(0.0, bs) if bs > 0 else 0.0
+                bias[k] = self._rng.normal(0.0, bs) if bs > 0 else 0.0
         if not enabled:
             noise[:] = 0.0
             bias[:] = 0.0
-        self.noise = noise
-        self.bias = bias
-        # first-order filter coefficient per sample (1 = no filter)
+            delay[:] = 0.0
+            cutoff[:] = np.inf
+        self.noise, self.bias = noise, bias
         self.alpha = np.where(np.isinf(cutoff), 1.0, 1.0 - np.exp(-2 * np.pi * cutoff * dt))
-        self.delay_samples = np.round(delay / dt).astype(int)
-        self.depth = int(self.delay_samples.max()) + 1
-        self.buffer = np.zeros((self.depth, n))
+        self.delay = np.round(delay / dt).astype(np.int64)
+        self.buffer = np.zeros((int(self.delay.max()) + 1, n))
         self.head = 0
         self.filtered = None
+        self._truth = np.zeros(n)
+        self._out = np.zeros(n)
+        self._draws = self._rng.standard_normal((self._BLOCK, n))
+        self._k = 0
         self._prev_steer = None
 
-    def truth(self, plant, steer_sw: float, throttle: float, brake: float) -> np.ndarray:
-        """The true values of every channel, in ``CHANNELS`` order."""
-        x, aux = plant.x, plant.aux
-        roll, pitch = x[L.PHI], x[L.THETA]
-        f = specific_force(aux[L.O_AX], aux[L.O_AY], aux[L.O_AZ], roll, pitch)
-        w = body_rates(roll, pitch, x[L.DPHI], x[L.DTHETA], x[L.R])
-        rate = 0.0 if self._prev_steer is None else (steer_sw - self._prev_steer) / self.dt
-        self._prev_steer = steer_sw
-        p = plant.p
-        speed = sum(x[L.OMEGA + i] * p[L.C_RW + i] for i in range(4)) / 4.0
-        s = aux[L.O_S:L.O_S + 4]
-        t = aux[L.O_TLSS:L.O_TLSS + 4]
-        return np.array([*f, *w, roll, pitch, *s, steer_sw, rate, throttle, brake, abs(speed), *t])
-
-    def sample(self, plant, steer_sw: float, throttle: float, brake: float) -> Measurements:
-        y = self.truth(plant, steer_sw, throttle, brake)
-        y = y + self.bias + self.noise * self._rng.standard_normal(y.shape[0])
-        if self.filtered is None:
-            self.filtered = y.copy()
-            self.buffer[:] = y
-        self.filtered += self.alpha * (y - self.filtered)
-        self.head = (self.head + 1) % self.depth
-        self.buffer[self.head] = self.filtered
-        rows = (self.head - self.delay_samples) % self.depth
-        out = self.buffer[rows, np.arange(len(CHANNELS))]
-        return Measurements(*out.tolist())
+    def sample(self, plant, steer: float, throttle: float, brake: float) -> Measurements:
+        rate = 0.0 if self._prev_steer is None else (steer - self._prev_steer) / self.dt
+        self._prev_steer = steer
+        _truth(plant.x, plant.aux, plant.p, steer, rate, throttle, brake, self._truth)
+        if self.filtered is None:               # start the filters and delays settled
+            self.filtered = self._truth + self.bias
+            self.buffer[:] = self.filtered
+        if self._k == self._BLOCK:
+            self._draws = self._rng.standard_normal((self._BLOCK, N_CHANNELS))
+            self._k = 0
+        self.head = (self.head + 1) % self.buffer.shape[0]
+        _update(self._truth, self._draws[self._k], self.bias, self.noise, self.alpha,
+                self.filtered, self.buffer, self.head, self.delay, self._out)
+        self._k += 1
+        return Measurements._make(self._out.tolist())
