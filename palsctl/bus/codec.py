@@ -1,0 +1,141 @@
+"""Encode and decode the bus contract's messages by name, with E2E protection.
+
+The DBC is loaded once, strictly, and checked against the contract's layout
+(``CRC`` in bits 0-7, ``Counter`` in bits 8-11, 8-byte frames, a unique non-zero
+``E2EDataID`` and a ``GenMsgCycleTime`` on every message). cantools' precompiled
+codecs do the bit packing. Values are in the DBC's engineering units; the
+conversion to SI lives with the users of the codec, once.
+
+Encoding saturates every signal to its DBC range: a torque command must never
+wrap around to the opposite sign.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Mapping
+
+import cantools
+
+from ..errors import BusContractError
+from .e2e import COUNTER_INVALID, e2e_crc
+
+RESERVED = ("CRC", "Counter")
+
+
+@dataclass(frozen=True)
+class MessageSpec:
+    """One message of the contract."""
+
+    name: str
+    frame_id: int
+    data_id: int
+    period: float                  # [s], from GenMsgCycleTime
+    signals: tuple[str, ...]       # payload signals (CRC and Counter excluded)
+    limits: Mapping[str, tuple[float, float]]
+    senders: tuple[str, ...]
+    receivers: tuple[str, ...]
+    message: cantools.database.can.Message
+
+    @property
+    def length(self) -> int:
+        return self.message.length
+
+
+def default_dbc_path() -> Path:
+    """The packaged copy of dbc/pals.dbc."""
+    return Path(str(resources.files("palsctl").joinpath("data", "pals.dbc")))
+
+
+class BusCodec:
+    """The whole contract: message specs by name and by frame ID, encode/decode."""
+
+    def __init__(self, path: str | Path | None = None):
+        path = Path(path) if path is not None else default_dbc_path()
+        try:
+            db = cantools.database.load_file(str(path), strict=True)
+        except Exception as exc:  # cantools raises several unrelated types for bad files
+            raise BusContractError(f"{path}: cannot load DBC strictly: {exc}") from exc
+        self.path = path
+        self.db = db
+        self._by_name: dict[str, MessageSpec] = {}
+        self._by_id: dict[int, MessageSpec] = {}
+        data_ids = set()
+        for m in db.messages:
+            spec = self._spec(m)
+            if spec.data_id in data_ids:
+                raise BusContractError(f"{m.name}: E2EDataID {spec.data_id:#06x} used twice")
+            data_ids.add(spec.data_id)
+            self._by_name[m.name] = spec
+            self._by_id[m.frame_id] = spec
+
+    @staticmethod
+    def _spec(m) -> MessageSpec:
+        if m.length != 8 or m.is_extended_frame:
+            raise BusContractError(f"{m.name}: must be a standard-ID 8-byte frame")
+        sig = {s.name: s for s in m.signals}
+        for name, start, length in (("CRC", 0, 8), ("Counter", 8, 4)):
+            s = sig.get(name)
+            if s is None or s.start != start or s.length != length or s.byte_order != "little_endian":
+                raise BusContractError(f"{m.name}: {name} must be bits {start}..{start + length - 1}, Intel")
+        for s in m.signals:
+            if s.name not in RESERVED and s.start < 12:
+                raise BusContractError(f"{m.name}.{s.name}: payload signals start at bit 12")
+        attrs = m.dbc.attributes if m.dbc else {}
+        if "E2EDataID" not in attrs or not attrs["E2EDataID"].value:
+            raise BusContractError(f"{m.name}: E2EDataID attribute missing or zero")
+        if not m.cycle_time:
+            raise BusContractError(f"{m.name}: GenMsgCycleTime missing")
+        payload = tuple(s.name for s in m.signals if s.name not in RESERVED)
+        limits = {s.name: (float(s.minimum), float(s.maximum)) for s in m.signals if s.name not in RESERVED}
+        return MessageSpec(m.name, m.frame_id, int(attrs["E2EDataID"].value), m.cycle_time / 1000.0,
+                           payload, limits, tuple(m.senders), tuple(m.receivers), m)
+
+    # --- lookup -------------------------------------------------------------------
+    @property
+    def messages(self) -> tuple[MessageSpec, ...]:
+        return tuple(self._by_name.values())
+
+    def spec(self, name: str) -> MessageSpec:
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise BusContractError(f"unknown message {name!r}; known: {', '.join(self._by_name)}") from None
+
+    def by_id(self, frame_id: int) -> MessageSpec | None:
+        return self._by_id.get(frame_id)
+
+    def sent_by(self, node: str) -> tuple[MessageSpec, ...]:
+        return tuple(s for s in self.messages if node in s.senders)
+
+    def received_by(self, node: str) -> tuple[MessageSpec, ...]:
+        return tuple(s for s in self.messages if node in s.receivers)
+
+    # --- encode / decode ------------------------------------------------------------
+    def encode(self, name: str, values: Mapping[str, float], counter: int) -> bytes:
+        """Protected 8-byte payload of ``name`` with ``counter`` (0..14). Missing
+        signals are an error; values are saturated to the DBC range."""
+        spec = self.spec(name)
+        return self.encode_spec(spec, values, counter)
+
+    @staticmethod
+    def encode_spec(spec: MessageSpec, values: Mapping[str, float], counter: int) -> bytes:
+        if not 0 <= counter < COUNTER_INVALID:
+            raise ValueError(f"{spec.name}: counter {counter} outside 0..14")
+        data = {"CRC": 0, "Counter": counter}
+        for sig in spec.signals:
+            lo, hi = spec.limits[sig]
+            v = values[sig]
+            data[sig] = lo if v < lo else hi if v > hi else v
+        raw = bytearray(spec.message.encode(data, strict=False))
+        raw[0] = e2e_crc(spec.data_id, raw)
+        return bytes(raw)
+
+    @staticmethod
+    def decode_spec(spec: MessageSpec, data: bytes) -> dict[str, float]:
+        """Signal values of a frame already checked by the caller (no E2E check)."""
+        out = spec.message.decode(data, decode_choices=False)
+        del out["CRC"], out["Counter"]
+        return out
