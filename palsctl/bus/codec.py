@@ -13,7 +13,6 @@ wrap around to the opposite sign.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Mapping
 
@@ -46,7 +45,7 @@ class MessageSpec:
 
 def default_dbc_path() -> Path:
     """The packaged copy of dbc/pals.dbc."""
-    return Path(str(resources.files("palsctl").joinpath("data", "pals.dbc")))
+    return Path(__file__).resolve().parent.parent / "data" / "pals.dbc"
 
 
 class BusCodec:

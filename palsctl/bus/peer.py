@@ -1,0 +1,107 @@
+"""A contract peer: sends every message a node transmits at its DBC cycle time
+(or scaled), receives and checks everything it expects, and prints a JSON health
+report. A bus exerciser for tests, benchmarks and bench bring-up:
+
+  python -m palsctl.bus.peer --node PLANT --seconds 10 --interface udp_multicast \\
+      --channel 239.74.163.2
+
+Values follow slow sines inside each signal's range, so a receiver can see them
+move. Timing runs on absolute monotonic deadlines (no drift, no catch-up burst).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import resource
+import sys
+import time
+
+from .codec import BusCodec
+from .receive import Receiver, RxLimits, Transmitter
+from .transport import BusConfig, make_bus
+
+
+def pattern(spec, t: float) -> dict:
+    out = {}
+    for k, sig in enumerate(spec.signals):
+        lo, hi = spec.limits[sig]
+        mid, amp = 0.5 * (lo + hi), 0.45 * (hi - lo)
+        out[sig] = mid + amp * math.sin(0.7 * t + k)
+    return out
+
+
+def run(node_names, seconds, config: BusConfig, period_scale=1.0, start_delay=0.5) -> dict:
+    codec = BusCodec()
+    sends = [s for s in codec.messages if any(n in s.senders for n in node_names)]
+    expected = tuple(dict.fromkeys(s.name for s in codec.messages
+                                   if any(n in s.receivers for n in node_names)
+                                   and not any(n in s.senders for n in node_names)))
+    # staleness is judged over the run, so allow the peer's start-up skew
+    rx = Receiver(codec, expected, RxLimits(timeout_periods=50.0))
+    tx = Transmitter(codec)
+    bus = make_bus(config, receive_ids=[codec.spec(n).frame_id for n in expected])
+    import can
+
+    period = {s.name: s.period * period_scale for s in sends}
+    t0 = time.monotonic() + start_delay
+    due = {s.name: t0 for s in sends}
+    sent = 0
+    end = t0 + seconds
+    cpu0 = resource.getrusage(resource.RUSAGE_SELF)
+    try:
+        while True:
+            now = time.monotonic()
+            if now >= end:
+                break
+            for s in sends:
+                if now >= due[s.name]:
+                    data = tx.payload(s.name, pattern(s, now - t0))
+                    bus.send(can.Message(arbitration_id=s.frame_id, data=data, is_extended_id=False))
+                    sent += 1
+                    # next absolute deadline; skip missed periods instead of bursting
+                    due[s.name] += period[s.name] * max(1, math.floor((now - due[s.name]) / period[s.name]) + 1)
+            timeout = max(0.0, min(due.values()) - time.monotonic())
+            msg = bus.recv(timeout=timeout)
+            while msg is not None:
+                rx.on_frame(msg.arbitration_id, msg.data, time.monotonic())
+                msg = bus.recv(timeout=0.0)
+        # drain what is still in flight
+        drain_end = time.monotonic() + 0.5
+        while time.monotonic() < drain_end:
+            msg = bus.recv(timeout=0.05)
+            if msg is not None:
+                rx.on_frame(msg.arbitration_id, msg.data, time.monotonic())
+    finally:
+        bus.shutdown()
+    cpu1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
+    h = rx.health(time.monotonic())
+    return {
+        "nodes": list(node_names), "seconds": seconds, "sent": sent,
+        "received": {n: m.accepted for n, m in h.messages.items()},
+        "crc_errors": h.crc_errors, "counter_errors": h.counter_errors,
+        "lost": sum(m.lost for m in h.messages.values()),
+        "dlc_errors": sum(m.dlc_errors for m in h.messages.values()),
+        "unknown_ids": h.unknown_ids, "unexpected": h.unexpected,
+        "cpu_s": cpu, "cpu_percent": 100.0 * cpu / seconds,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--node", action="append", required=True, help="PLANT, PALSCTL or BENCH (repeatable)")
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--interface", default="udp_multicast")
+    ap.add_argument("--channel", default="239.74.163.2")
+    ap.add_argument("--period-scale", type=float, default=1.0, help="multiply every cycle time")
+    args = ap.parse_args(argv)
+    report = run(args.node, args.seconds, BusConfig(args.interface, args.channel), args.period_scale)
+    json.dump(report, sys.stdout)
+    print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
