@@ -32,19 +32,22 @@ def pattern(spec, t: float) -> dict:
     return out
 
 
-def run(node_names, seconds, config: BusConfig, period_scale=1.0, start_delay=0.5) -> dict:
+def run(node_names, seconds, config: BusConfig, period_scale=1.0, start_delay=0.5,
+        listen_only=False, period=None) -> dict:
+    """Exercise the bus as ``node_names``; ``period`` [s], if given, replaces every
+    cycle time (a load test), else cycle times are the DBC's times ``period_scale``."""
     codec = BusCodec()
-    sends = [s for s in codec.messages if any(n in s.senders for n in node_names)]
+    sends = [] if listen_only else [s for s in codec.messages if any(n in s.senders for n in node_names)]
     expected = tuple(dict.fromkeys(s.name for s in codec.messages
                                    if any(n in s.receivers for n in node_names)
-                                   and not any(n in s.senders for n in node_names)))
+                                   and (listen_only or not any(n in s.senders for n in node_names))))
     # staleness is judged over the run, so allow the peer's start-up skew
     rx = Receiver(codec, expected, RxLimits(timeout_periods=50.0))
     tx = Transmitter(codec)
     bus = make_bus(config, receive_ids=[codec.spec(n).frame_id for n in expected])
     import can
 
-    period = {s.name: s.period * period_scale for s in sends}
+    periods = {s.name: period if period else s.period * period_scale for s in sends}
     t0 = time.monotonic() + start_delay
     due = {s.name: t0 for s in sends}
     sent = 0
@@ -61,8 +64,9 @@ def run(node_names, seconds, config: BusConfig, period_scale=1.0, start_delay=0.
                     bus.send(can.Message(arbitration_id=s.frame_id, data=data, is_extended_id=False))
                     sent += 1
                     # next absolute deadline; skip missed periods instead of bursting
-                    due[s.name] += period[s.name] * max(1, math.floor((now - due[s.name]) / period[s.name]) + 1)
-            timeout = max(0.0, min(due.values()) - time.monotonic())
+                    p = periods[s.name]
+                    due[s.name] += p * max(1, math.floor((now - due[s.name]) / p) + 1)
+            timeout = max(0.0, min(due.values(), default=end) - time.monotonic())
             msg = bus.recv(timeout=timeout)
             while msg is not None:
                 rx.on_frame(msg.arbitration_id, msg.data, time.monotonic())
@@ -96,8 +100,11 @@ def main(argv=None) -> int:
     ap.add_argument("--interface", default="udp_multicast")
     ap.add_argument("--channel", default="239.74.163.2")
     ap.add_argument("--period-scale", type=float, default=1.0, help="multiply every cycle time")
+    ap.add_argument("--period", type=float, help="one cycle time [s] for every message (load test)")
+    ap.add_argument("--listen-only", action="store_true", help="receive and check, send nothing")
     args = ap.parse_args(argv)
-    report = run(args.node, args.seconds, BusConfig(args.interface, args.channel), args.period_scale)
+    report = run(args.node, args.seconds, BusConfig(args.interface, args.channel), args.period_scale,
+                 listen_only=args.listen_only, period=args.period)
     json.dump(report, sys.stdout)
     print()
     return 0
