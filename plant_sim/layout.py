@@ -98,7 +98,9 @@ P_TAMB = 50
 P_TAU_TH = 51
 P_TMAX = 52
 P_TDERATE = 53
-P_NSCALAR = 54
+P_TCS_ON = 54
+P_TCS_OFF = 55
+P_NSCALAR = 56
 
 # per-corner blocks (4 slots each)
 C_X = P_NSCALAR              # corner x from the CMC [m]

@@ -53,7 +53,7 @@ from .layout import (
     P_EY, P_FLUX, P_FRR, P_FZ0, P_G, P_GEAR, P_HPC, P_HPHI, P_HTHETA, P_IXX, P_IYY, P_IZZ, P_KI_I_D,
     P_KI_I_Q, P_KP_I, P_KX, P_LD, P_LQ, P_M, P_MS, P_MUX, P_MUY, P_PDRIVE, P_PDY2, P_PKY1, P_PKY2,
     P_POLES, P_RBX1, P_RBX2, P_RBY1, P_RBY2, P_RPH, P_SIGX, P_SIGY, P_STEER_RATIO, P_TAMB,
-    P_TAU_TH, P_TDERATE, P_TDRIVE, P_TMAX, P_TRACK_BW, P_VDC, PHI, PSI, R, THETA, U_BRAKE,
+    P_TAU_TH, P_TCS_OFF, P_TCS_ON, P_TDERATE, P_TDRIVE, P_TMAX, P_TRACK_BW, P_VDC, PHI, PSI, R, THETA, U_BRAKE,
     U_STEER, U_THROTTLE, VX, VY, VZ, VZU, X, Y, Z, ZU,
 )
 
@@ -216,8 +216,13 @@ def rhs(x, u, t_lss, p, dx, aux):
             if abs_gain < 0.0:
                 abs_gain = 0.0
         t_brake = u[U_BRAKE] * p[C_TB + i] * abs_gain * creep
+        tcs_gain = 1.0
+        if kappa > p[P_TCS_ON]:
+            tcs_gain = (p[P_TCS_OFF] - kappa) / (p[P_TCS_OFF] - p[P_TCS_ON])
+            if tcs_gain < 0.0:
+                tcs_gain = 0.0
         t_rr = p[P_FRR] * fz * rw * creep
-        dx[OMEGA + i] = (t_drive * p[C_DSHARE + i] - t_brake - t_rr - rw * fxw) / p[C_IW + i]
+        dx[OMEGA + i] = (t_drive * p[C_DSHARE + i] * tcs_gain - t_brake - t_rr - rw * fxw) / p[C_IW + i]
         # to the yaw frame
         if i < 2:
             fx = fxw * cd - fyw * sd

@@ -48,6 +48,7 @@ class Chassis:
     pitch_inertia: float = _p("kg*m^2", 10.0, 1e5, "sprung I_yy about the CMC")
     yaw_inertia: float = _p("kg*m^2", 10.0, 1e5, "whole-vehicle I_zz")
     pitch_centre_height: float = _p("m", 0.0, 1.0, "side-view pitch centre at the CMC station")
+    ocd_rear: float = _p("1", 0.0, 1.0, "overturning couple distribution on the rear axle (sigma of eq. 4)")
 
 
 @dataclass(frozen=True)
@@ -119,6 +120,8 @@ class Powertrain:
     abs_slip_onset: float = _p("1", -1.0, 0.0, "slip ratio where ABS starts releasing")
     abs_slip_release: float = _p("1", -1.0, 0.0, "slip ratio where ABS has fully released")
     creep_speed: float = _p("rad/s", 0.1, 20.0, "wheel speed scale of the brake's Coulomb smoothing")
+    tcs_slip_onset: float = _p("1", 0.0, 1.0, "slip ratio where traction control starts cutting a wheel's drive torque")
+    tcs_slip_release: float = _p("1", 0.0, 1.0, "slip ratio where traction control has cut it fully")
 
 
 @dataclass(frozen=True)
@@ -356,5 +359,7 @@ def _check_consistency(v: Vehicle) -> None:
         raise ParameterError("actuator.derate_start_temperature must be below winding_temperature_max")
     if act.ambient_temperature >= act.derate_start_temperature:
         raise ParameterError("actuator.ambient_temperature must be below derate_start_temperature")
+    if v.powertrain.tcs_slip_release <= v.powertrain.tcs_slip_onset:
+        raise ParameterError("powertrain.tcs_slip_release must be above tcs_slip_onset")
     if v.powertrain.abs_slip_release >= v.powertrain.abs_slip_onset:
         raise ParameterError("powertrain.abs_slip_release must be below (more negative than) abs_slip_onset")

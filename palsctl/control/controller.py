@@ -1,0 +1,142 @@
+"""``Controller.update(inputs, t) -> ControllerOutput``: the loop body, pure.
+
+No I/O and no clock: the caller passes the time. The same object runs in the
+daemon and in the batch simulator. Modes (the DBC's value table):
+
+* ``OFF``       -- zero torque;
+* ``PID``       -- PALS-PID: the attitude PID with the paper's PALS-PID gains;
+* ``FF_PID``    -- FF-PID-non: fitted compensation model + PID with the retuned gains;
+* ``FF_SS_PID`` -- steady-state model (eqs. 1-5) + the same retuned PID.
+
+Accelerations for the feedforward come from the IMU's specific force with
+gravity removed (``inputs.kinematic_accelerations``) until an estimator is given
+(``estimator``: any object with ``update(inputs, t) -> (ax, ay)``).
+
+Output torques are saturated per corner and rate limited. Non-finite or
+implausible inputs never reach the output: the controller holds zero torque
+intent for that cycle (ramping down at the rate limit), freezes its integrators,
+and reports ``valid = False``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+from .feedforward import Calibration, CalibrationError
+from .gains import FF_PID_NON, PALS_PID, AttitudeGains
+from .inputs import all_finite, kinematic_accelerations
+from .pid import AttitudePID
+
+MODES = ("OFF", "PID", "FF_PID", "FF_SS_PID")
+PEAK_TORQUE = 273.0    # [N m] the actuators' LSS peak (paper Table I): no limit may exceed it
+
+
+@dataclass(frozen=True)
+class TorqueLimits:
+    """Per-corner saturation [N m] (FL, FR, RL, RR) and slew rate [N m/s]."""
+
+    torque: tuple[float, float, float, float] = (166.0, 166.0, 165.0, 165.0)
+    rate: float = 10000.0
+
+    def __post_init__(self):
+        if len(self.torque) != 4 or not all(0.0 <= t <= PEAK_TORQUE for t in self.torque):
+            raise ValueError(f"limits.torque: each corner in [0, {PEAK_TORQUE}] N m, got {self.torque}")
+        if not 0.0 < self.rate < math.inf:
+            raise ValueError(f"limits.rate: must be positive and finite, got {self.rate}")
+
+
+class ControllerOutput(NamedTuple):
+    total: tuple[float, float, float, float]   # commanded LSS torque [N m]
+    ff: tuple[float, float, float, float]      # feedforward part (before saturation)
+    pid: tuple[float, float, float, float]     # PID part (before saturation)
+    ax: float                                  # acceleration used by the feedforward [m/s^2]
+    ay: float
+    saturated: tuple[int, int, int, int]
+    valid: bool                                # inputs were usable this cycle
+
+
+ZERO4 = (0.0, 0.0, 0.0, 0.0)
+
+
+class Controller:
+    def __init__(self, mode: str = "PID", calibration: Calibration | None = None,
+                 limits: TorqueLimits = TorqueLimits(), dt: float = 0.002,
+                 gains: dict[str, AttitudeGains] | None = None, estimator=None,
+                 rate_filter_hz: float = 30.0):
+        if mode not in MODES:
+            raise ValueError(f"mode: {mode!r} not one of {', '.join(MODES)}")
+        if mode.startswith("FF") and calibration is None:
+            raise CalibrationError(f"mode {mode} needs a valid calibration file (PID and OFF do not)")
+        self.mode = mode
+        self.calibration = calibration
+        self.limits = limits
+        self.dt = dt
+        gains = gains or {"PID": PALS_PID, "FF_PID": FF_PID_NON, "FF_SS_PID": FF_PID_NON}
+        self.pid = AttitudePID(gains.get(mode, PALS_PID), rate_filter_hz)
+        self.estimator = estimator
+        if mode == "FF_PID":
+            self.model = calibration.fitted
+        elif mode == "FF_SS_PID":
+            self.model = calibration.steady_state
+        else:
+            self.model = None
+        self.reset()
+
+    def reset(self) -> None:
+        self.pid.reset()
+        self.last = [0.0, 0.0, 0.0, 0.0]
+        self.saturated = (0, 0, 0, 0)
+        self.t_last = None
+
+    def _dt(self, t: float) -> float:
+        if self.t_last is None:
+            dt = self.dt
+        else:
+            dt = min(max(t - self.t_last, 0.0), 5.0 * self.dt)
+        self.t_last = t
+        return dt
+
+    def update(self, m, t: float) -> ControllerOutput:
+        dt = self._dt(t)
+        if self.mode == "OFF":
+            return self._finish(ZERO4, ZERO4, ZERO4, 0.0, 0.0, dt, True)
+        if not all_finite(m):
+            return self._finish(ZERO4, ZERO4, ZERO4, float("nan"), float("nan"), dt, False)
+        pid = self.pid.update(m.pitch, m.roll, m.pitch_rate, m.roll_rate, dt, self.saturated)
+        ax = ay = 0.0
+        ff = ZERO4
+        if self.model is not None:
+            if self.estimator is not None:
+                ax, ay = self.estimator.update(m, t)
+            else:
+                ax, ay = kinematic_accelerations(m)
+            df = self.model.delta_fz(ax, ay, m.vehicle_speed)
+            facts = self.calibration.facts
+            s = (m.height_fl, m.height_fr, m.height_rl, m.height_rr)
+            ff = tuple(df[i] / facts.beta(s[i]) for i in range(4))
+        desired = tuple(ff[i] + pid[i] for i in range(4))
+        return self._finish(desired, ff, tuple(pid), ax, ay, dt, True)
+
+    def _finish(self, desired, ff, pid, ax, ay, dt, valid) -> ControllerOutput:
+        lim = self.limits.torque
+        step = self.limits.rate * dt
+        out, sat = [], []
+        for i in range(4):
+            d = desired[i]
+            s = 0
+            if d > lim[i]:
+                d, s = lim[i], 1
+            elif d < -lim[i]:
+                d, s = -lim[i], -1
+            prev = self.last[i]
+            if d > prev + step:
+                d = prev + step
+            elif d < prev - step:
+                d = prev - step
+            out.append(d)
+            sat.append(s)
+        self.last = out
+        self.saturated = tuple(sat)
+        return ControllerOutput(tuple(out), ff, pid, ax, ay, self.saturated, valid)

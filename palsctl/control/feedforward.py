@@ -1,0 +1,183 @@
+"""Feedforward compensation of the vertical tyre-force increments (paper section II).
+
+Both models give the four tyre-load increments dF_i [N] (FL, FR, RL, RR) that
+longitudinal and lateral acceleration (and aero downforce) cause; the actuators
+supply them in advance, converted to rocker torque through the leverage
+beta_i(z_H) = dF_tz / dT_RC at the measured suspension compression:
+    T_FF,i = dF_i / beta(s_i),   beta(s) = beta0 + beta1 s + beta2 s^2.
+
+* ``SteadyStateModel`` -- eqs. (1)-(5) from the vehicle parameters (OCD 57/43).
+  Signs: braking (ax < 0) loads the front, a left turn (ay > 0) loads the right.
+* ``FittedModel`` -- the paper's nonlinear-simulation fit: a third-order
+  polynomial in ay and a first-order one in ax per corner, fitted on the plant.
+
+Everything vehicle-specific comes from the calibration file that ``plant-sim fit``
+writes from the one vehicle parameter source; ``load_calibration`` refuses a file
+that is missing, of another format version, for another vehicle, or non-finite.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import PalsError
+
+FORMAT = "pals-calibration"
+VERSION = 1
+
+
+class CalibrationError(PalsError):
+    """The calibration file cannot be used; feedforward modes must not start."""
+
+
+@dataclass(frozen=True)
+class VehicleFacts:
+    """What eqs. (1)-(5) and the beta conversion need, SI units."""
+
+    sprung_mass: float
+    cg_height: float
+    unsprung_mass_front: float
+    unsprung_mass_rear: float
+    wheel_radius_front: float
+    wheel_radius_rear: float
+    a_front: float
+    b_rear: float
+    track_front: float
+    track_rear: float
+    ocd_rear: float
+    downforce_front: float
+    downforce_rear: float
+    beta0: float
+    beta1: float
+    beta2: float
+    torque_continuous: tuple[float, float, float, float]
+    torque_peak: tuple[float, float, float, float]
+
+    def beta(self, s: float) -> float:
+        """Leverage [N per N m] at compression ``s`` [m]."""
+        return self.beta0 + self.beta1 * s + self.beta2 * s * s
+
+
+class SteadyStateModel:
+    """Eqs. (1)-(5)."""
+
+    def __init__(self, v: VehicleFacts):
+        self.v = v
+        moment = v.sprung_mass * v.cg_height + 2.0 * (
+            v.unsprung_mass_front * v.wheel_radius_front + v.unsprung_mass_rear * v.wheel_radius_rear)
+        self.kx = moment / (2.0 * (v.a_front + v.b_rear))      # eq. (3) [N per m/s^2]
+        self.ky_front = (1.0 - v.ocd_rear) * moment / v.track_front   # eq. (4)
+        self.ky_rear = v.ocd_rear * moment / v.track_rear
+
+    def delta_fz(self, ax: float, ay: float, speed: float) -> tuple[float, float, float, float]:
+        v = self.v
+        dx = -self.kx * ax                   # braking loads the front
+        df, dr = self.ky_front * ay, self.ky_rear * ay   # a left turn loads the right
+        af = 0.5 * v.downforce_front * speed * speed     # eq. (5)
+        ar = 0.5 * v.downforce_rear * speed * speed
+        return (dx - df + af, dx + df + af, -dx - dr + ar, -dx + dr + ar)
+
+
+@dataclass(frozen=True)
+class CornerFit:
+    ay: tuple[float, float, float]      # c1, c2, c3 of dF = c1 ay + c2 ay^2 + c3 ay^3
+    ax: float                           # dF = k ax
+
+
+class FittedModel:
+    """The nonlinear-simulation fit (third order in ay, first order in ax, per
+    corner) plus the aero term of eq. (5)."""
+
+    def __init__(self, v: VehicleFacts, corners: tuple[CornerFit, CornerFit, CornerFit, CornerFit],
+                 ay_range: tuple[float, float], ax_range: tuple[float, float]):
+        self.v = v
+        self.corners = corners
+        self.ay_range = ay_range
+        self.ax_range = ax_range
+
+    def delta_fz(self, ax: float, ay: float, speed: float) -> tuple[float, float, float, float]:
+        # outside the fitted range the polynomial is held at its end values (a
+        # cubic extrapolated far would run away)
+        lo, hi = self.ay_range
+        ay_c = lo if ay < lo else hi if ay > hi else ay
+        ay_extra = ay - ay_c
+        v = self.v
+        af = 0.5 * v.downforce_front * speed * speed
+        ar = 0.5 * v.downforce_rear * speed * speed
+        out = []
+        for i, c in enumerate(self.corners):
+            c1, c2, c3 = c.ay
+            f = ay_c * (c1 + ay_c * (c2 + ay_c * c3))
+            slope = c1 + 2 * c2 * ay_c + 3 * c3 * ay_c * ay_c     # linear continuation
+            out.append(f + slope * ay_extra + c.ax * ax + (af if i < 2 else ar))
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    vehicle_id: str
+    facts: VehicleFacts
+    fitted: FittedModel
+    steady_state: SteadyStateModel
+    source: dict
+
+
+def _finite(name: str, x) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise CalibrationError(f"{name}: expected a number, got {x!r}") from None
+    if not math.isfinite(v):
+        raise CalibrationError(f"{name}: non-finite value {x!r}")
+    return v
+
+
+def parse_calibration(doc: dict, vehicle_id: str, where: str = "calibration") -> Calibration:
+    """Validate a calibration document (see ``plant-sim fit``)."""
+    if doc.get("format") != FORMAT:
+        raise CalibrationError(f"{where}: not a {FORMAT} file")
+    if doc.get("version") != VERSION:
+        raise CalibrationError(f"{where}: version {doc.get('version')!r}, this palsctl reads version {VERSION}")
+    vid = doc.get("vehicle", {}).get("id")
+    if vid != vehicle_id:
+        raise CalibrationError(f"{where}: fitted for vehicle {vid!r}, this controller is configured for {vehicle_id!r}")
+    try:
+        f = doc["vehicle"]["facts"]
+        facts = VehicleFacts(**{k: (tuple(_finite(f"{where}: vehicle.facts.{k}[{j}]", e) for j, e in enumerate(f[k]))
+                                    if isinstance(f[k], list) else _finite(f"{where}: vehicle.facts.{k}", f[k]))
+                                for k in VehicleFacts.__dataclass_fields__})
+        fit = doc["fit"]
+        corners = []
+        for i, name in enumerate(("FL", "FR", "RL", "RR")):
+            ay = tuple(_finite(f"{where}: fit.ay.{name}[{j}]", c) for j, c in enumerate(fit["ay"]["coefficients"][name]))
+            if len(ay) != 3:
+                raise CalibrationError(f"{where}: fit.ay.{name}: expected 3 coefficients (ay, ay^2, ay^3)")
+            corners.append(CornerFit(ay, _finite(f"{where}: fit.ax.{name}", fit["ax"]["coefficients"][name])))
+        ay_range = tuple(_finite(f"{where}: fit.ay.valid_range", x) for x in fit["ay"]["valid_range"])
+        ax_range = tuple(_finite(f"{where}: fit.ax.valid_range", x) for x in fit["ax"]["valid_range"])
+    except KeyError as exc:
+        raise CalibrationError(f"{where}: missing field {exc.args[0]!r}") from None
+    except TypeError as exc:
+        raise CalibrationError(f"{where}: malformed: {exc}") from None
+    if facts.beta(0.0) <= 0.0:
+        raise CalibrationError(f"{where}: vehicle.facts.beta0 must be positive")
+    return Calibration(vid, facts, FittedModel(facts, tuple(corners), ay_range, ax_range),
+                       SteadyStateModel(facts), doc)
+
+
+def load_calibration(path: str | Path, vehicle_id: str) -> Calibration:
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CalibrationError(f"calibration file {path} not found") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise CalibrationError(f"{path}: unreadable: {exc}") from None
+    return parse_calibration(doc, vehicle_id, str(path))
+
+
+def default_calibration_path() -> Path:
+    return Path(__file__).resolve().parent.parent / "data" / "calibration.json"
