@@ -57,20 +57,28 @@ class Recorder:
         return (0.0, 0.0, 0.0, 0.0)
 
 
+def _lag_samples(x, y, lo=200, hi=1500, max_lag=12):
+    """Integer shift k minimising the squared difference of x[k:] and y[:-k]."""
+    return min(range(max_lag), key=lambda k: float(np.sum((x[lo + k:hi] - y[lo:hi - k]) ** 2)))
+
+
 def test_measurements_lag_the_truth(pals):
-    """The IMU's output filter and transport delay make its ay lag the noise-free,
-    undelayed reading of the same run by about delay + filter time constant."""
+    """The output filters and transport delays make the IMU's ay and the AHRS roll
+    lag the noise-free, undelayed readings of the same run by delay + the discrete
+    first-order filter's ramp lag (1 - a) / a samples."""
     runs = {}
     for enabled in (True, False):
         rec = Recorder()
-        simulate(pals, StepSteer(), controller=rec, seed=1, sensors=enabled)
-        runs[enabled] = (np.array([s[0] for s in rec.samples]),
-                         np.array([s[1].accel_y for s in rec.samples]),
-                         np.array([s[1].steering_wheel_angle for s in rec.samples]))
-    t, ay_meas, steer = runs[True]
-    _, ay_true, _ = runs[False]
-    half = 0.5 * ay_true[-1]
-    lag = t[np.argmax(ay_meas > half)] - t[np.argmax(ay_true > half)]
-    expected = pals.sensors.imu_delay + 1 / (2 * np.pi * pals.sensors.imu_filter_cutoff)
-    assert lag == pytest.approx(expected, abs=0.003)
-    assert np.max(steer) == pytest.approx(math.radians(48.6), abs=math.radians(0.2))
+        simulate(pals, StepSteer(angle=math.radians(20)), controller=rec, seed=1, sensors=enabled)
+        runs[enabled] = rec.samples
+    dt = 2e-3
+    s = pals.sensors
+    for field, cutoff, delay in (("accel_y", s.imu_filter_cutoff, s.imu_delay),
+                                 ("roll", s.attitude_filter_cutoff, s.attitude_delay)):
+        x = np.array([getattr(m, field) for _, m in runs[True]])
+        y = np.array([getattr(m, field) for _, m in runs[False]])
+        a = 1 - np.exp(-2 * np.pi * cutoff * dt)
+        expected = round(delay / dt) + (1 - a) / a
+        assert _lag_samples(x, y) == pytest.approx(expected, abs=1.0), field
+    steer = np.array([m.steering_wheel_angle for _, m in runs[True]])
+    assert np.mean(steer[-200:]) == pytest.approx(math.radians(20), abs=math.radians(0.02))

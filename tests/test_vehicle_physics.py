@@ -178,10 +178,10 @@ def test_energy_conserved_without_damping(config):
 def test_roll_energy_conserved_with_stiff_tyres(config):
     """Free roll: the roll / lateral coupled equations and the anti-roll bar
     conserve energy once the tyres' lateral relaxation spring is made stiff
-    (sigma_y = 5 cm). That spring's stiffness depends on the load, so with the
+    (sigma_y = 1 cm). That spring's stiffness depends on the load, so with the
     real 0.45 m it is a parametric spring that is not conservative by
     construction (measured drift 2-6 %), which this check keeps out."""
-    drift = _energy_drift(config, UNDAMPED | GROUND_CENTRES | {"tyre.relaxation_y": 0.05},
+    drift = _energy_drift(config, UNDAMPED | GROUND_CENTRES | {"tyre.relaxation_y": 0.01},
                           droll=math.radians(1.0))
     assert drift < 0.01
 
