@@ -99,21 +99,28 @@ class FittedModel:
         self.ax_range = ax_range
 
     def delta_fz(self, ax: float, ay: float, speed: float) -> tuple[float, float, float, float]:
-        # outside the fitted range the polynomial is held at its end values (a
-        # cubic extrapolated far would run away)
-        lo, hi = self.ay_range
-        ay_c = lo if ay < lo else hi if ay > hi else ay
-        ay_extra = ay - ay_c
+        """The fit is made turning left (ay >= 0); a right turn uses the mirror
+        image (left and right corners swapped). Beyond the fitted range the cubic
+        continues along its end tangent (a cubic extrapolated far would run away)."""
+        mirror = ay < 0.0
+        a = -ay if mirror else ay
+        hi = self.ay_range[1]
+        a_c = a if a < hi else hi
+        a_extra = a - a_c
         v = self.v
         af = 0.5 * v.downforce_front * speed * speed
         ar = 0.5 * v.downforce_rear * speed * speed
-        out = []
-        for i, c in enumerate(self.corners):
+        lat = []
+        for c in self.corners:
             c1, c2, c3 = c.ay
-            f = ay_c * (c1 + ay_c * (c2 + ay_c * c3))
-            slope = c1 + 2 * c2 * ay_c + 3 * c3 * ay_c * ay_c     # linear continuation
-            out.append(f + slope * ay_extra + c.ax * ax + (af if i < 2 else ar))
-        return tuple(out)
+            f = a_c * (c1 + a_c * (c2 + a_c * c3))
+            slope = c1 + 2 * c2 * a_c + 3 * c3 * a_c * a_c
+            lat.append(f + slope * a_extra)
+        if mirror:
+            lat = [lat[1], lat[0], lat[3], lat[2]]
+        c = self.corners
+        return (lat[0] + c[0].ax * ax + af, lat[1] + c[1].ax * ax + af,
+                lat[2] + c[2].ax * ax + ar, lat[3] + c[3].ax * ax + ar)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,135 @@
+"""``plant-sim fit``: the paper's nonlinear-simulation fit of the compensation model.
+
+Two calibration runs on the PALS car under PALS-PID control (the levelled car the
+feedforward will act on):
+
+* ISO 4138 steady-state cornering (100 km/h, 0 -> 60 deg in 400 s): per corner,
+  dF_tz = c1 ay + c2 ay^2 + c3 ay^3 (least squares through the origin; dF is
+  relative to straight running at the same speed), over the paper's
+  0 <= ay <= 8 m/s^2;
+* straight-line constant decelerations from 100 km/h at 1..6 m/s^2 (one steady
+  point each, as the paper's Fig. 5): dF_tz = k ax through the origin.
+
+The file also carries the vehicle facts the steady-state model (eqs. 1-5) and the
+beta conversion need, copied from the one parameter source (plant_sim/data/suv.toml)
+with its SHA-256, so palsctl never reads plant_sim. Runs are deterministic
+(truth signals, no sensor noise): refitting reproduces the shipped file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .manoeuvres import ConstantDeceleration, SlowRampSteer
+from .params import Vehicle, load_vehicle
+from .sim import simulate
+
+VEHICLE_ID = "pals-suv"
+FORMAT = "pals-calibration"
+VERSION = 1
+SIGNIFICANT = 9        # digits written: platform float noise stays below them
+
+
+def _round(x: float) -> float:
+    return float(f"{x:.{SIGNIFICANT}g}")
+
+
+def vehicle_facts(v: Vehicle) -> dict:
+    c, a = v.chassis, v.actuator
+    return {
+        "sprung_mass": v.sprung_mass, "cg_height": c.cg_height,
+        "unsprung_mass_front": v.front.unsprung_mass, "unsprung_mass_rear": v.rear.unsprung_mass,
+        "wheel_radius_front": v.front.wheel_radius, "wheel_radius_rear": v.rear.wheel_radius,
+        "a_front": c.a_front, "b_rear": c.b_rear,
+        "track_front": v.front.track, "track_rear": v.rear.track,
+        "ocd_rear": c.ocd_rear,
+        "downforce_front": v.aero.downforce_front, "downforce_rear": v.aero.downforce_rear,
+        "beta0": a.beta0, "beta1": a.beta1, "beta2": a.beta2,
+        "torque_continuous": [v.front.lss_torque_continuous] * 2 + [v.rear.lss_torque_continuous] * 2,
+        "torque_peak": [v.front.lss_torque_peak] * 2 + [v.rear.lss_torque_peak] * 2,
+    }
+
+
+def _controller():
+    from palsctl.control.controller import Controller, TorqueLimits
+    return Controller("PID", limits=TorqueLimits((273.0,) * 4))
+
+
+AY_MAX = 8.0                       # [m/s^2] the paper fits 0..8 (Fig. 20)
+DECELERATIONS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+
+
+def cornering_data(v: Vehicle):
+    """(ay [n], dF [n, 4]) from the steady-state cornering run, ay <= AY_MAX."""
+    man = SlowRampSteer()
+    r = simulate(v, man, controller=_controller(), sensors=False)
+    t, fz = r.t, r.corners("fz")
+    base = fz[(t > 0.5) & (t < man.t_start)].mean(axis=0)
+    ay = r["ay"]
+    m = (t > man.t_start + 1.0) & (np.cumsum(ay > AY_MAX) == 0)
+    return ay[m], fz[m] - base, r
+
+
+def braking_points(v: Vehicle):
+    """(ax [k], dF [k, 4]): the steady mean of each constant-deceleration run."""
+    axs, dfs = [], []
+    for d in DECELERATIONS:
+        man = ConstantDeceleration(decel=d)
+        r = simulate(v, man, controller=_controller(), sensors=False)
+        t, fz = r.t, r.corners("fz")
+        base = fz[(t > 0.5) & (t < man.t_brake)].mean(axis=0)
+        t0, t1 = man.windows["braking"]
+        m = (t >= t0 + 1.0) & (t <= t1)
+        axs.append(float(r["ax"][m].mean()))
+        dfs.append(fz[m].mean(axis=0) - base)
+    return np.array(axs), np.array(dfs)
+
+
+def fit(v: Vehicle | None = None) -> dict:
+    v = v or load_vehicle("pals")
+    ay, dfy, _ = cornering_data(v)
+    ax, dfx = braking_points(v)
+    ay_max = float(np.max(ay))
+    A = np.column_stack([ay, ay**2, ay**3])
+    corners = ("FL", "FR", "RL", "RR")
+    ay_coef, ay_rmse, ax_coef, ax_rmse = {}, {}, {}, {}
+    for i, name in enumerate(corners):
+        c, *_ = np.linalg.lstsq(A, dfy[:, i], rcond=None)
+        ay_coef[name] = [_round(x) for x in c]
+        ay_rmse[name] = _round(float(np.sqrt(np.mean((A @ c - dfy[:, i]) ** 2))))
+        k = float(np.dot(ax, dfx[:, i]) / np.dot(ax, ax))
+        ax_coef[name] = _round(k)
+        ax_rmse[name] = _round(float(np.sqrt(np.mean((k * ax - dfx[:, i]) ** 2))))
+    src = resources.files("plant_sim").joinpath("data", "suv.toml").read_bytes()
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "generated_by": "plant-sim fit",
+        "vehicle": {"id": VEHICLE_ID, "configuration": v.configuration.name, "payload": v.payload,
+                    "parameter_file_sha256": hashlib.sha256(src).hexdigest(),
+                    "facts": {k: ([_round(e) for e in x] if isinstance(x, list) else _round(x))
+                              for k, x in vehicle_facts(v).items()}},
+        "fit": {
+            "ay": {"model": "dF = c1 ay + c2 ay^2 + c3 ay^3 (left turn; mirrored for right)",
+                   "source": "ISO 4138 steady-state cornering, 100 km/h, PALS-PID",
+                   "coefficients": ay_coef, "rmse_N": ay_rmse,
+                   "valid_range": [0.0, _round(ay_max)]},
+            "ax": {"model": "dF = k ax",
+                   "source": "constant decelerations 1..6 m/s^2 from 100 km/h, PALS-PID (steady means)",
+                   "coefficients": ax_coef, "rmse_N": ax_rmse,
+                   "valid_range": [_round(float(np.min(ax))), _round(float(np.max(ax)))]},
+        },
+    }
+
+
+def default_path() -> Path:
+    return Path(__file__).resolve().parent.parent / "palsctl" / "data" / "calibration.json"
+
+
+def write(doc: dict, path: Path) -> None:
+    path.write_text(json.dumps(doc, indent=2) + "\n")
