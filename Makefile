@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install bench test perf clean
+.PHONY: install bench test perf reproduce clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,12 @@ test: $(STAMP)
 
 perf: $(STAMP)
 	$(PY) benchmarks/plant_speed.py
+	$(PY) benchmarks/bus_speed.py
+	$(PY) benchmarks/controller_speed.py
+
+# The paper's section IV on our plant: results/report.md and figures.
+reproduce: $(STAMP)
+	$(VENV)/bin/plant-sim study --out results
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

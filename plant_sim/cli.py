@@ -55,6 +55,43 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_fit(args) -> int:
+    import json
+
+    from .fit import default_path, fit, write
+
+    doc = fit()
+    path = Path(args.out) if args.out else default_path()
+    if args.check:
+        shipped = json.loads(path.read_text())
+        if shipped != doc:
+            print(f"plant-sim: {path} differs from a fresh fit; run `plant-sim fit` to update it", file=sys.stderr)
+            return 1
+        print(f"{path}: reproduced by a fresh fit")
+        return 0
+    write(doc, path)
+    fa = doc["fit"]
+    print(f"wrote {path}")
+    for axis in ("ay", "ax"):
+        print(f"  {axis}: rmse [N] {fa[axis]['rmse_N']}, valid {fa[axis]['valid_range']}")
+    return 0
+
+
+def cmd_study(args) -> int:
+    import time
+
+    from .report import write_report
+    from .study import run_all
+
+    t0 = time.perf_counter()
+    res = run_all(workers=args.workers)
+    wall = time.perf_counter() - t0
+    text = write_report(res, Path(args.out), wall)
+    print(text)
+    print(f"study: {len(res)} runs in {wall:.0f} s; report and figures in {args.out}/")
+    return 0
+
+
 def cmd_list(args) -> int:
     from .manoeuvres import MANOEUVRES
     from .params import configuration_names, payload_names
@@ -81,6 +118,14 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", "-o", help="folder for timeseries.npz, plot.png, summary.json")
     run.add_argument("--csv", action="store_true", help="also write timeseries.csv")
     run.set_defaults(func=cmd_run)
+    ft = sub.add_parser("fit", help="fit the compensation model and write the calibration file")
+    ft.add_argument("--out", help="calibration file (default: palsctl/data/calibration.json)")
+    ft.add_argument("--check", action="store_true", help="only check that a refit reproduces the file")
+    ft.set_defaults(func=cmd_fit)
+    st = sub.add_parser("study", help="run the paper's section IV and write results/report.md")
+    st.add_argument("--out", default="results")
+    st.add_argument("--workers", type=int, default=None)
+    st.set_defaults(func=cmd_study)
     ls = sub.add_parser("list", help="list manoeuvres, configurations and payloads")
     ls.set_defaults(func=cmd_list)
     return p

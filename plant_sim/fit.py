@@ -90,9 +90,31 @@ def braking_points(v: Vehicle):
     return np.array(axs), np.array(dfs)
 
 
+def input_model(v: Vehicle, r) -> dict:
+    """The driver-input acceleration model: understeer curve fitted on the
+    cornering run (delta = (L/v^2 + K) ay + K3 ay^3), pedal maps from the
+    drivetrain parameters."""
+    t = r.t
+    m = (t > 2.0) & (r["ay"] <= AY_MAX) & (r["ay"] > 0.2)
+    a, vx = r["ay"][m], r["vx"][m]
+    delta = r["steer"][m] / v.steering.ratio
+    A = np.column_stack([a, a**3])
+    (k1, k3), *_ = np.linalg.lstsq(A, delta - v.wheelbase * a / vx**2, rcond=None)
+    mass, rw = v.total_mass, v.front.wheel_radius
+    brake = 2 * (v.front.brake_torque_max + v.rear.brake_torque_max) / (rw * mass)
+    return {"steering_ratio": v.steering.ratio, "wheelbase": v.wheelbase,
+            "understeer": float(k1), "understeer_cubic": float(k3),
+            "ay_max": 0.9 * v.tyre.mu_y * 9.81,
+            "drive_accel_max": v.powertrain.drive_torque_max / (rw * mass),
+            "drive_power_per_mass": v.powertrain.drive_power_max / mass,
+            "brake_accel_max": min(brake, v.tyre.mu_x * 9.81),
+            "drag_per_mass": 0.5 * v.aero.air_density * v.aero.drag_coefficient * v.aero.frontal_area / mass,
+            "rolling_resistance": v.tyre.rolling_resistance}
+
+
 def fit(v: Vehicle | None = None) -> dict:
     v = v or load_vehicle("pals")
-    ay, dfy, _ = cornering_data(v)
+    ay, dfy, r_ssc = cornering_data(v)
     ax, dfx = braking_points(v)
     ay_max = float(np.max(ay))
     A = np.column_stack([ay, ay**2, ay**3])
@@ -114,6 +136,7 @@ def fit(v: Vehicle | None = None) -> dict:
                     "parameter_file_sha256": hashlib.sha256(src).hexdigest(),
                     "facts": {k: ([_round(e) for e in x] if isinstance(x, list) else _round(x))
                               for k, x in vehicle_facts(v).items()}},
+        "input_model": {k: _round(x) for k, x in input_model(v, r_ssc).items()},
         "fit": {
             "ay": {"model": "dF = c1 ay + c2 ay^2 + c3 ay^3 (left turn; mirrored for right)",
                    "source": "ISO 4138 steady-state cornering, 100 km/h, PALS-PID",

@@ -8,9 +8,11 @@ daemon and in the batch simulator. Modes (the DBC's value table):
 * ``FF_PID``    -- FF-PID-non: fitted compensation model + PID with the retuned gains;
 * ``FF_SS_PID`` -- steady-state model (eqs. 1-5) + the same retuned PID.
 
-Accelerations for the feedforward come from the IMU's specific force with
-gravity removed (``inputs.kinematic_accelerations``) until an estimator is given
-(``estimator``: any object with ``update(inputs, t) -> (ax, ay)``).
+Accelerations for the feedforward come, by default, from the driver's inputs
+(``accel_source="driver"``: the calibration's ``DriverInputModel``, as the
+paper's section II-A); ``"imu"`` uses the IMU's specific force with gravity
+removed instead; an ``estimator`` (any object with ``update(inputs, t) -> (ax,
+ay)``, e.g. a Kalman filter) overrides both.
 
 Output torques are saturated per corner and rate limited. Non-finite or
 implausible inputs never reach the output: the controller holds zero torque
@@ -64,7 +66,7 @@ class Controller:
     def __init__(self, mode: str = "PID", calibration: Calibration | None = None,
                  limits: TorqueLimits = TorqueLimits(), dt: float = 0.002,
                  gains: dict[str, AttitudeGains] | None = None, estimator=None,
-                 rate_filter_hz: float = 30.0):
+                 rate_filter_hz: float = 30.0, accel_source: str = "driver"):
         if mode not in MODES:
             raise ValueError(f"mode: {mode!r} not one of {', '.join(MODES)}")
         if mode.startswith("FF") and calibration is None:
@@ -75,6 +77,10 @@ class Controller:
         self.dt = dt
         gains = gains or {"PID": PALS_PID, "FF_PID": FF_PID_NON, "FF_SS_PID": FF_PID_NON}
         self.pid = AttitudePID(gains.get(mode, PALS_PID), rate_filter_hz)
+        if accel_source not in ("driver", "imu"):
+            raise ValueError(f"accel_source: {accel_source!r} not one of driver, imu")
+        if estimator is None and accel_source == "driver" and calibration is not None:
+            estimator = calibration.inputs
         self.estimator = estimator
         if mode == "FF_PID":
             self.model = calibration.fitted

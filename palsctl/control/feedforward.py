@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import PalsError
+from .input_model import DriverInputModel, InputModelFacts
 
 FORMAT = "pals-calibration"
 VERSION = 1
@@ -129,6 +130,7 @@ class Calibration:
     facts: VehicleFacts
     fitted: FittedModel
     steady_state: SteadyStateModel
+    inputs: DriverInputModel
     source: dict
 
 
@@ -163,6 +165,9 @@ def parse_calibration(doc: dict, vehicle_id: str, where: str = "calibration") ->
             if len(ay) != 3:
                 raise CalibrationError(f"{where}: fit.ay.{name}: expected 3 coefficients (ay, ay^2, ay^3)")
             corners.append(CornerFit(ay, _finite(f"{where}: fit.ax.{name}", fit["ax"]["coefficients"][name])))
+        im = doc["input_model"]
+        inputs = InputModelFacts(**{k: _finite(f"{where}: input_model.{k}", im[k])
+                                    for k in InputModelFacts.__dataclass_fields__})
         ay_range = tuple(_finite(f"{where}: fit.ay.valid_range", x) for x in fit["ay"]["valid_range"])
         ax_range = tuple(_finite(f"{where}: fit.ax.valid_range", x) for x in fit["ax"]["valid_range"])
     except KeyError as exc:
@@ -171,8 +176,10 @@ def parse_calibration(doc: dict, vehicle_id: str, where: str = "calibration") ->
         raise CalibrationError(f"{where}: malformed: {exc}") from None
     if facts.beta(0.0) <= 0.0:
         raise CalibrationError(f"{where}: vehicle.facts.beta0 must be positive")
+    if inputs.steering_ratio <= 0 or inputs.wheelbase <= 0 or inputs.ay_max <= 0:
+        raise CalibrationError(f"{where}: input_model: steering_ratio, wheelbase and ay_max must be positive")
     return Calibration(vid, facts, FittedModel(facts, tuple(corners), ay_range, ax_range),
-                       SteadyStateModel(facts), doc)
+                       SteadyStateModel(facts), DriverInputModel(inputs), doc)
 
 
 def load_calibration(path: str | Path, vehicle_id: str) -> Calibration:

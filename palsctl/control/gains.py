@@ -1,10 +1,11 @@
 """The paper's PID gains (Table II), same front and rear ("F&R").
 
-The table gives no units. We read them as acting on angles in degrees (torque at
-the low-speed shaft in N m per deg, per deg s, per deg/s): in radians the D terms
-(4 and 2) would be negligible (4 N m at 57 deg/s of roll rate), and the PALS-PID
-response would be far too slow to give the paper's 42 % step-steer roll
-mitigation. ``PID`` holds SI gains (per rad); the tables are converted once here.
+The table gives no units; we read them in SI (N m of low-speed-shaft torque per
+rad, per rad s, per rad/s). The other reading, per degree, was tried on this
+plant and rejected: with the sensors' and actuators' delays it limit-cycles
+(a 2.5 Hz, +-273 N m roll oscillation in steady-state cornering). In SI the D
+terms are small (4 N m per rad/s). ``PID.per_degree`` keeps the other reading
+one call away for studies.
 """
 
 from __future__ import annotations
@@ -38,5 +39,5 @@ class AttitudeGains:
     roll: PID
 
 
-PALS_PID = AttitudeGains(pitch=PID.per_degree(1000.0, 20000.0, 4.0), roll=PID.per_degree(500.0, 5000.0, 4.0))
-FF_PID_NON = AttitudeGains(pitch=PID.per_degree(100.0, 2500.0, 2.0), roll=PID.per_degree(50.0, 1500.0, 2.0))
+PALS_PID = AttitudeGains(pitch=PID(1000.0, 20000.0, 4.0), roll=PID(500.0, 5000.0, 4.0))
+FF_PID_NON = AttitudeGains(pitch=PID(100.0, 2500.0, 2.0), roll=PID(50.0, 1500.0, 2.0))
