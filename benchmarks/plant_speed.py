@@ -2,8 +2,8 @@
 
   .venv/bin/python benchmarks/plant_speed.py [--repeats 5]
 
-1. batch closed loop, PMSM actuators, a controller in the loop every 2 ms
-   (a stand-in roll/pitch PD until palsctl's Controller lands): real-time factor;
+1. batch closed loop, PMSM actuators, palsctl's FF-PID-non Controller in the
+   loop every 2 ms: real-time factor;
 2. passive 400 s ISO 4138 steady-state cornering: wall time;
 3. one 1 ms plant tick as a CAN node would run it (step + sensor sample): median,
    p99 of the per-tick time.
@@ -25,21 +25,19 @@ from plant_sim.sensors import SensorModel
 from plant_sim.sim import simulate
 
 
-class StandInPD:
-    """Roll/pitch PD on the measured attitude (not the paper's controller)."""
-
-    def update(self, m, t):
-        roll = -4000.0 * m.roll - 200.0 * m.roll_rate
-        pitch = -8000.0 * m.pitch - 200.0 * m.pitch_rate
-        return (roll - pitch, -roll - pitch, roll + pitch, -roll + pitch)
+def controller():
+    from palsctl.control.controller import Controller, TorqueLimits
+    from palsctl.control.feedforward import default_calibration_path, load_calibration
+    return Controller("FF_PID", load_calibration(default_calibration_path(), "pals-suv"),
+                      TorqueLimits((273.0,) * 4))
 
 
 def closed_loop(repeats: int) -> None:
     pals = load_vehicle("pals")
-    for man in (StepSteer(), make_fishhook(50.0)):
-        simulate(pals, man, controller=StandInPD())      # warm-up / JIT
-        rtf = [simulate(pals, man, controller=StandInPD()).realtime_factor for _ in range(repeats)]
-        print(f"closed loop {man.name:<11} PMSM + 500 Hz controller: "
+    for man in (StepSteer(), make_fishhook(35.0)):
+        simulate(pals, man, controller=controller())      # warm-up / JIT
+        rtf = [simulate(pals, man, controller=controller()).realtime_factor for _ in range(repeats)]
+        print(f"closed loop {man.name:<11} PMSM + 500 Hz FF-PID-non: "
               f"{statistics.median(rtf):7.1f} x real time (median of {repeats}; min {min(rtf):.1f})")
 
 

@@ -1,0 +1,50 @@
+"""Controller.update cost (issue 4). Prints median / p99 per call; asserts nothing.
+
+  .venv/bin/python benchmarks/controller_speed.py
+
+Inputs are a recorded fishhook's measurements (noisy, as the bus delivers them),
+replayed through each mode.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from palsctl.control.controller import Controller, TorqueLimits
+from palsctl.control.feedforward import default_calibration_path, load_calibration
+from plant_sim.manoeuvres import make_fishhook
+from plant_sim.params import load_vehicle
+from plant_sim.sim import simulate
+
+
+class Recorder:
+    def __init__(self):
+        self.samples = []
+
+    def update(self, m, t):
+        self.samples.append((m, t))
+        return (0.0, 0.0, 0.0, 0.0)
+
+
+def main() -> None:
+    rec = Recorder()
+    simulate(load_vehicle("pals"), make_fishhook(35), controller=rec, seed=2)
+    cal = load_calibration(default_calibration_path(), "pals-suv")
+    for mode in ("PID", "FF_PID", "FF_SS_PID"):
+        c = Controller(mode, cal, TorqueLimits((273.0,) * 4))
+        times = []
+        for _ in range(5):
+            c.reset()
+            for m, t in rec.samples:
+                t0 = time.perf_counter_ns()
+                c.update(m, t)
+                times.append(time.perf_counter_ns() - t0)
+        us = np.array(times) / 1000
+        print(f"Controller.update {mode:<9}: median {np.median(us):6.1f} us, p99 {np.percentile(us, 99):6.1f} us "
+              f"({len(us)} calls)")
+
+
+if __name__ == "__main__":
+    main()

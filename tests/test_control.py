@@ -1,0 +1,181 @@
+"""Control laws: signs of eqs. (17)-(19), anti-windup, limits, bad input,
+calibration refusals, compensation models, driver-input accelerations."""
+
+import json
+import math
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from palsctl.control.controller import MODES, Controller, TorqueLimits
+from palsctl.control.feedforward import (CalibrationError, default_calibration_path, load_calibration,
+                                         parse_calibration)
+from palsctl.control.gains import FF_PID_NON, PALS_PID, PID, AttitudeGains
+from palsctl.control.inputs import FIELDS, ControllerInputs, kinematic_accelerations
+
+CAL = load_calibration(default_calibration_path(), "pals-suv")
+
+
+def inputs(**kw):
+    base = dict.fromkeys(FIELDS, 0.0)
+    base.update(accel_z=9.81, vehicle_speed=27.0)
+    base.update(kw)
+    return ControllerInputs(**base)
+
+
+def p_only(kp_pitch=0.0, kp_roll=0.0):
+    return {"PID": AttitudeGains(PID(kp_pitch, 0, 0), PID(kp_roll, 0, 0))}
+
+
+def test_table_two_gains():
+    assert (PALS_PID.pitch.kp, PALS_PID.pitch.ki, PALS_PID.pitch.kd) == (1000.0, 20000.0, 4.0)
+    assert (PALS_PID.roll.kp, PALS_PID.roll.ki, PALS_PID.roll.kd) == (500.0, 5000.0, 4.0)
+    assert (FF_PID_NON.pitch.kp, FF_PID_NON.pitch.ki, FF_PID_NON.pitch.kd) == (100.0, 2500.0, 2.0)
+    assert (FF_PID_NON.roll.kp, FF_PID_NON.roll.ki, FF_PID_NON.roll.kd) == (50.0, 1500.0, 2.0)
+    assert PID.per_degree(1.0, 0, 0).kp == pytest.approx(180 / math.pi)
+    with pytest.raises(ValueError, match="kp: gains must be finite and non-negative"):
+        PID(-1.0, 0, 0)
+
+
+def test_roll_signs_of_eq18():
+    """Right side down (roll > 0): pull the left corners down, push the right up."""
+    c = Controller("PID", gains=p_only(kp_roll=1000.0))
+    t = c.update(inputs(roll=0.01), 0.0).total
+    assert t[0] == pytest.approx(-10.0) and t[1] == pytest.approx(10.0)
+    assert t[2] == pytest.approx(-10.0) and t[3] == pytest.approx(10.0)
+
+
+def test_pitch_signs_of_eq17():
+    """Nose down (pitch < 0, braking): lift the front, pull the rear down."""
+    c = Controller("PID", gains=p_only(kp_pitch=1000.0))
+    t = c.update(inputs(pitch=-0.01), 0.0).total
+    assert t[0] == t[1] == pytest.approx(10.0)
+    assert t[2] == t[3] == pytest.approx(-10.0)
+
+
+def test_integral_does_not_wind_up_against_the_limit():
+    lim = TorqueLimits((50.0,) * 4, rate=1e6)
+    c = Controller("PID", limits=lim, gains={"PID": AttitudeGains(PID(0, 0, 0), PID(0, 10000.0, 0))})
+    for k in range(500):                                   # 1 s of 2 deg roll: saturated early
+        out = c.update(inputs(roll=math.radians(2.0)), k * 0.002)
+    assert out.total[0] == -50.0 and out.saturated[0] == -1
+    assert abs(c.pid.integral[2]) * 10000.0 < 60.0, "integrator stopped near the limit"
+    for k in range(500, 600):                              # error reverses: leaves saturation at once
+        out = c.update(inputs(roll=math.radians(-2.0)), k * 0.002)
+    assert out.total[0] > -50.0
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.floats(-0.5, 0.5), st.floats(-0.3, 0.3), st.floats(-3, 3), st.floats(-12, 12),
+                          st.floats(-10, 10)), min_size=1, max_size=40),
+       st.sampled_from(["PID", "FF_PID", "FF_SS_PID"]))
+def test_output_never_exceeds_limits_or_slew(seq, mode):
+    lim = TorqueLimits((166.0, 166.0, 165.0, 165.0), rate=5000.0)
+    c = Controller(mode, CAL, lim)
+    prev = (0.0,) * 4
+    for k, (roll, pitch, rate, ay, ax) in enumerate(seq):
+        out = c.update(inputs(roll=roll, pitch=pitch, roll_rate=rate, accel_y=ay, accel_x=ax,
+                              steering_wheel_angle=ay / 10), k * 0.002)
+        for i in range(4):
+            assert abs(out.total[i]) <= lim.torque[i] + 1e-9
+            assert abs(out.total[i] - prev[i]) <= lim.rate * 0.002 + 1e-9
+        prev = out.total
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_inputs_never_reach_the_output(bad):
+    c = Controller("FF_PID", CAL, TorqueLimits(rate=10000.0))
+    for k in range(50):
+        c.update(inputs(roll=0.05, steering_wheel_angle=0.5), k * 0.002)
+    integral = list(c.pid.integral)
+    before = c.last[0]
+    out = c.update(inputs(roll=bad), 0.1)
+    assert not out.valid
+    assert all(math.isfinite(x) for x in out.total)
+    assert abs(out.total[0]) == pytest.approx(max(abs(before) - 20.0, 0.0))   # ramps towards zero
+    assert c.pid.integral == integral
+
+
+def test_limits_are_validated():
+    with pytest.raises(ValueError, match="limits.torque"):
+        TorqueLimits((300.0, 166.0, 165.0, 165.0))
+    with pytest.raises(ValueError, match="limits.rate"):
+        TorqueLimits(rate=0.0)
+    with pytest.raises(ValueError, match="mode: 'SPORT' not one of OFF, PID, FF_PID, FF_SS_PID"):
+        Controller("SPORT")
+    assert MODES == ("OFF", "PID", "FF_PID", "FF_SS_PID")
+
+
+def test_feedforward_needs_a_calibration():
+    with pytest.raises(CalibrationError, match="mode FF_PID needs a valid calibration"):
+        Controller("FF_PID")
+    assert Controller("PID").update(inputs(), 0.0).valid
+    assert Controller("OFF").update(inputs(roll=0.1), 0.0).total == (0.0,) * 4
+
+
+def _doc():
+    return json.loads(default_calibration_path().read_text())
+
+
+@pytest.mark.parametrize("edit,match", [
+    (lambda d: d.update(version=2), "version 2, this palsctl reads version 1"),
+    (lambda d: d["vehicle"].update(id="other-suv"), "fitted for vehicle 'other-suv'"),
+    (lambda d: d["fit"]["ay"]["coefficients"]["RL"].__setitem__(1, float("nan")), r"fit.ay.RL\[1\]: non-finite"),
+    (lambda d: d["vehicle"]["facts"].pop("beta0"), "missing field 'beta0'"),
+    (lambda d: d.update(format="something"), "not a pals-calibration file"),
+])
+def test_bad_calibration_is_refused(edit, match):
+    doc = _doc()
+    edit(doc)
+    with pytest.raises(CalibrationError, match=match):
+        parse_calibration(doc, "pals-suv")
+
+
+def test_missing_calibration_file(tmp_path):
+    with pytest.raises(CalibrationError, match="not found"):
+        load_calibration(tmp_path / "nope.json", "pals-suv")
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(CalibrationError, match="unreadable"):
+        load_calibration(tmp_path / "bad.json", "pals-suv")
+
+
+@pytest.mark.parametrize("model", [CAL.fitted, CAL.steady_state])
+def test_compensation_signs_and_mirror(model):
+    fl, fr, rl, rr = model.delta_fz(0.0, 4.0, 0.0)          # left turn loads the right
+    assert fr > 0 > fl and rr > 0 > rl
+    assert model.delta_fz(0.0, -4.0, 0.0) == pytest.approx((fr, fl, rr, rl), abs=1e-6)
+    fl, fr, rl, rr = model.delta_fz(-5.0, 0.0, 0.0)         # braking loads the front
+    assert fl == fr > 0 > rl == rr
+
+
+def test_steady_state_model_is_eqs_3_to_5():
+    f = CAL.facts
+    m = f.sprung_mass * f.cg_height + 2 * (f.unsprung_mass_front * f.wheel_radius_front
+                                           + f.unsprung_mass_rear * f.wheel_radius_rear)
+    d = CAL.steady_state.delta_fz(-1.0, 1.0, 10.0)
+    aero_f = 0.5 * f.downforce_front * 100.0
+    assert d[1] - aero_f == pytest.approx(m / (2 * (f.a_front + f.b_rear)) + (1 - f.ocd_rear) * m / f.track_front)
+    assert sum(d) == pytest.approx(2 * aero_f + 2 * 0.5 * f.downforce_rear * 100.0)
+
+
+def test_feedforward_torque_is_load_over_beta():
+    c = Controller("FF_SS_PID", CAL, TorqueLimits((273.0,) * 4, rate=1e9), accel_source="imu")
+    out = c.update(inputs(accel_y=3.0, height_fr=0.02), 0.0)
+    df = CAL.steady_state.delta_fz(*kinematic_accelerations(inputs(accel_y=3.0)), 27.0)
+    assert out.ff[1] == pytest.approx(df[1] / CAL.facts.beta(0.02))
+
+
+def test_driver_input_accelerations():
+    im = CAL.inputs
+    a10, a40 = im.lateral(math.radians(10), 27.8), im.lateral(math.radians(40), 27.8)
+    assert 0 < a10 < a40 <= im.f.ay_max
+    assert im.lateral(math.radians(-10), 27.8) == pytest.approx(-a10)
+    assert im.lateral(math.radians(400), 27.8) == im.f.ay_max
+    assert im.longitudinal(0.0, 1.0, 27.8) < -9.0
+    assert im.longitudinal(0.0, 1.0, 0.0) == 0.0
+    assert im.longitudinal(1.0, 0.0, 5.0) > 3.0
+
+
+def test_inputs_match_the_simulators_measurements():
+    from plant_sim.sensors import Measurements
+    assert Measurements._fields == FIELDS
