@@ -152,8 +152,12 @@ GROUND_CENTRES = {"front.roll_centre_height": 0.0, "rear.roll_centre_height": 0.
 
 
 def _energy_drift(config, overrides, dz=0.0, droll=0.0, dpitch=0.0, seconds=5.0):
-    """Worst |E(t) - E(0)| / (E(0) - E_static) of a free oscillation at standstill."""
-    plant = Plant(load_vehicle(config, overrides=overrides))
+    """Worst |E(t) - E(0)| / (E(0) - E_static) of a free oscillation at standstill.
+
+    The PALS actuators use the first-order torque model (exactly zero torque): a
+    back-driven PMSM whose back-EMF exceeds the 48 V link brakes the suspension
+    through the inverter, a real loss that is not the bookkeeping checked here."""
+    plant = Plant(load_vehicle(config, overrides=overrides), actuator_model="first-order")
     e_static = mechanical_energy(plant.p, plant.x)
     plant.x[L.Z] += dz
     plant.x[L.PHI] += droll

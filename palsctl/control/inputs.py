@@ -38,7 +38,10 @@ G = 9.81
 
 
 def all_finite(m) -> bool:
-    """True when every field of ``m`` is a finite number."""
+    """True when every field of ``m`` is a finite number (a NaN or an infinity
+    anywhere makes the sum non-finite; tuples sum in C)."""
+    if isinstance(m, tuple):
+        return math.isfinite(sum(m))
     return all(math.isfinite(getattr(m, f)) for f in FIELDS)
 
 
