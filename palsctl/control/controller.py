@@ -96,6 +96,13 @@ class Controller:
         self.saturated = (0, 0, 0, 0)
         self.t_last = None
 
+    def handover(self, last) -> None:
+        """Take over from another controller whose last command was ``last``: the
+        slew limit starts there, so a mode change never steps the torque."""
+        self.pid.reset()
+        self.last = [float(x) for x in last]
+        self.t_last = None
+
     def _dt(self, t: float) -> float:
         if self.t_last is None:
             dt = self.dt

@@ -1,0 +1,200 @@
+"""The daemon's configuration: one TOML file, validated at start.
+
+Every field has a type, a range or a set of allowed values; a bad value is a
+``ConfigError`` naming ``section.field`` and what is allowed, and ``palsctl``
+exits with status 2. Defaults run out of the box on a bench (virtual bus,
+loopback-only zenoh with multicast scouting off).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from .bus.transport import INTERFACES, BusConfig
+from .control.controller import MODES, PEAK_TORQUE
+from .errors import ConfigError
+
+
+def _num(section, name, value, lo, hi, integer=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or (integer and not isinstance(value, int)):
+        raise ConfigError(f"{section}.{name}: expected {'an integer' if integer else 'a number'}, got {value!r}")
+    if not math.isfinite(value) or not lo <= value <= hi:
+        raise ConfigError(f"{section}.{name}: {value} outside [{lo}, {hi}]")
+    return value
+
+
+def _choice(section, name, value, allowed):
+    if value not in allowed:
+        raise ConfigError(f"{section}.{name}: {value!r} not one of {', '.join(map(str, allowed))}")
+    return value
+
+
+def _bool(section, name, value):
+    if not isinstance(value, bool):
+        raise ConfigError(f"{section}.{name}: expected true or false, got {value!r}")
+    return value
+
+
+def _str(section, name, value):
+    if not isinstance(value, str):
+        raise ConfigError(f"{section}.{name}: expected a string, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    rate_hz: float = 500.0
+    clock: str = "timer"              # "timer" (own deadlines) or "frame" (one cycle per trigger frame)
+    trigger: str = "Ride_Height"      # the last sensor frame of each period, for clock = "frame"
+    realtime: bool = False            # SCHED_FIFO
+    priority: int = 50
+    cpu: int = -1                     # pin to this CPU (-1: no affinity)
+    lock_memory: bool = False         # mlockall
+    freeze_gc: bool = True            # gc.freeze() after start-up, collection off in the loop
+    watchdog: bool = True             # sd_notify WATCHDOG=1 from the loop when systemd asks for it
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    mode: str = "PID"
+    calibration: str = ""             # empty: the packaged calibration
+    accel_source: str = "driver"      # "driver" (paper s II-A) or "imu"
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    torque_nm: tuple = (166.0, 166.0, 165.0, 165.0)
+    rate_nm_per_s: float = 10000.0
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    stale_periods: float = 5.0        # a message is stale after this many of its periods
+    ramp_time_s: float = 0.04         # full torque to zero, never a step (+ 5 periods of staleness = 50 ms)
+    recovery_cycles: int = 50         # healthy cycles before torque returns
+    max_counter_delta: int = 2
+    overrun_limit_per_s: int = 50     # loop overruns per second that force SAFE
+
+
+@dataclass(frozen=True)
+class TelemetryConfig:
+    enabled: bool = True
+    mode: str = "peer"                # "peer" or "client" (to a router)
+    listen: tuple = ("tcp/127.0.0.1:0",)
+    connect: tuple = ()
+    multicast_scouting: bool = False
+    queue_size: int = 256
+    rate_hz: float = 50.0
+    zenoh_config: str = ""            # a json5 file (production: TLS, user/password, ACL)
+
+
+@dataclass(frozen=True)
+class Config:
+    vehicle_id: str = "pals-suv"
+    bus: BusConfig = field(default_factory=BusConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
+
+    def public(self) -> dict:
+        """The running configuration for the config queryable (no secrets: the
+        zenoh file is named, never read out)."""
+        d = asdict(self)
+        d["bus"] = {"interface": self.bus.interface, "channel": self.bus.channel, "bitrate": self.bus.bitrate}
+        return d
+
+
+_RANGES = {
+    "loop": {"rate_hz": (50.0, 2000.0), "priority": (1, 99, True), "cpu": (-1, 1023, True)},
+    "limits": {"rate_nm_per_s": (100.0, 1e6)},
+    "safety": {"stale_periods": (1.0, 100.0), "ramp_time_s": (0.002, 0.05), "recovery_cycles": (1, 100000, True),
+               "max_counter_delta": (1, 14, True), "overrun_limit_per_s": (1, 100000, True)},
+    "telemetry": {"queue_size": (1, 1_000_000, True), "rate_hz": (0.1, 1000.0)},
+}
+_CHOICES = {
+    "loop": {"clock": ("timer", "frame")},
+    "control": {"mode": MODES, "accel_source": ("driver", "imu")},
+    "telemetry": {"mode": ("peer", "client")},
+}
+
+
+def _section(cls, name: str, table: dict):
+    if not isinstance(table, dict):
+        raise ConfigError(f"[{name}] must be a table")
+    known = {f.name for f in fields(cls)}
+    extra = set(table) - known
+    if extra:
+        raise ConfigError(f"[{name}] unknown field(s): {', '.join(sorted(extra))}; known: {', '.join(sorted(known))}")
+    values = {}
+    defaults = cls()
+    for f in fields(cls):
+        if f.name not in table:
+            continue
+        v = table[f.name]
+        default = getattr(defaults, f.name)
+        if f.name in _CHOICES.get(name, {}):
+            v = _choice(name, f.name, v, _CHOICES[name][f.name])
+        elif isinstance(default, bool):
+            v = _bool(name, f.name, v)
+        elif isinstance(default, (int, float)):
+            lo, hi, *integer = _RANGES[name][f.name]
+            v = _num(name, f.name, v, lo, hi, bool(integer))
+        elif isinstance(default, str):
+            v = _str(name, f.name, v)
+        elif isinstance(default, tuple):
+            if not isinstance(v, list):
+                raise ConfigError(f"{name}.{f.name}: expected a list")
+            v = tuple(v)
+        values[f.name] = v
+    return cls(**values)
+
+
+def parse(doc: dict) -> Config:
+    known = {"vehicle", "bus", "loop", "control", "limits", "safety", "telemetry"}
+    extra = set(doc) - known
+    if extra:
+        raise ConfigError(f"unknown section(s): {', '.join(sorted(extra))}; known: {', '.join(sorted(known))}")
+    vehicle = doc.get("vehicle", {})
+    if set(vehicle) - {"id"}:
+        raise ConfigError(f"[vehicle] unknown field(s): {', '.join(sorted(set(vehicle) - {'id'}))}")
+    vid = _str("vehicle", "id", vehicle.get("id", "pals-suv"))
+    if not vid or "/" in vid or "*" in vid:
+        raise ConfigError(f"vehicle.id: {vid!r} must be a non-empty zenoh key chunk (no '/' or '*')")
+    b = doc.get("bus", {})
+    if set(b) - {"interface", "channel", "bitrate"}:
+        raise ConfigError(f"[bus] unknown field(s): {', '.join(sorted(set(b) - {'interface', 'channel', 'bitrate'}))}")
+    bus = BusConfig(_choice("bus", "interface", b.get("interface", "virtual"), INTERFACES),
+                    _str("bus", "channel", b.get("channel", "pals")),
+                    _num("bus", "bitrate", b.get("bitrate", 1_000_000), 10_000, 1_000_000, integer=True))
+    limits = _section(LimitsConfig, "limits", doc.get("limits", {}))
+    if len(limits.torque_nm) != 4:
+        raise ConfigError("limits.torque_nm: expected 4 values (FL, FR, RL, RR)")
+    for i, v in enumerate(limits.torque_nm):
+        _num("limits", f"torque_nm[{i}]", v, 0.0, PEAK_TORQUE)
+    tel = _section(TelemetryConfig, "telemetry", doc.get("telemetry", {}))
+    for k in ("listen", "connect"):
+        for ep in getattr(tel, k):
+            if not isinstance(ep, str) or "/" not in ep:
+                raise ConfigError(f"telemetry.{k}: {ep!r} is not a zenoh endpoint like 'tcp/127.0.0.1:7447'")
+    return Config(vid, bus, _section(LoopConfig, "loop", doc.get("loop", {})),
+                  _section(ControlConfig, "control", doc.get("control", {})), limits,
+                  _section(SafetyConfig, "safety", doc.get("safety", {})), tel)
+
+
+def load(path: str | Path | None) -> Config:
+    if path is None:
+        return Config()
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such configuration file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    return parse(doc)

@@ -1,0 +1,1 @@
+"""Telemetry over zenoh: bounded, never-blocking publishing, schemas, recording."""

@@ -1,0 +1,45 @@
+"""Where the loop puts telemetry: a bounded drop-oldest queue that a publisher
+thread drains. ``offer`` is O(1) and never blocks; when the queue is full the
+oldest sample goes and ``dropped`` counts it (the loop publishes the count)."""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+
+
+class QueueSink:
+    def __init__(self, maxlen: int = 256):
+        self._q: deque = deque(maxlen=maxlen)
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self.offered = 0
+        self.dropped = 0
+
+    def offer(self, key: str, payload: dict) -> None:
+        with self._lock:
+            if len(self._q) == self._q.maxlen:
+                self.dropped += 1
+            self._q.append((key, payload))
+            self.offered += 1
+        self._wake.set()
+
+    def take(self, timeout: float):
+        """Everything queued now (the publisher thread's side); waits up to
+        ``timeout`` s for something to arrive."""
+        self._wake.wait(timeout)
+        with self._lock:
+            items = list(self._q)
+            self._q.clear()
+            self._wake.clear()
+        return items
+
+
+class NullSink:
+    """Telemetry disabled."""
+
+    offered = 0
+    dropped = 0
+
+    def offer(self, key: str, payload: dict) -> None:
+        pass
