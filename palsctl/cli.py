@@ -1,9 +1,12 @@
 """palsctl: the PALS controller daemon and its tools.
 
-  palsctl busload [--bitrate 500000] [--dbc dbc/pals.dbc]   bus load of the contract
+  palsctl run [--config /etc/palsctl/palsctl.toml]    run the controller (systemd: Type=notify)
+  palsctl check-config FILE                           validate a configuration (exit 2 if invalid)
+  palsctl status [--config FILE | --connect EP]       query a running daemon over zenoh
+  palsctl busload [--bitrate 500000]                  bus load of dbc/pals.dbc
 
-The daemon itself (run, check-config, status, record, monitor) lands with the
-controller issues.
+Without --config every default applies: virtual bus 'pals', 500 Hz, PALS-PID,
+zenoh peer on 127.0.0.1 with multicast scouting off.
 """
 
 from __future__ import annotations
@@ -27,10 +30,67 @@ def cmd_busload(args) -> int:
     return 0
 
 
+def cmd_run(args) -> int:
+    import logging
+
+    from . import config as cfgmod
+    from .runtime.daemon import Daemon
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    cfg = cfgmod.load(args.config)
+    daemon = Daemon(cfg)
+    daemon.install_signal_handlers()
+    return daemon.run(max_cycles=args.cycles)
+
+
+def cmd_check_config(args) -> int:
+    from . import config as cfgmod
+    from .runtime.daemon import load_calibration_for
+
+    cfg = cfgmod.load(args.file)
+    cal = load_calibration_for(cfg)
+    print(f"{args.file}: valid. vehicle {cfg.vehicle_id}, bus {cfg.bus.interface}/{cfg.bus.channel}, "
+          f"{cfg.loop.rate_hz:.0f} Hz {cfg.loop.clock} clock, mode {cfg.control.mode}, "
+          f"calibration {'loaded' if cal else 'none (PID/OFF only)'}")
+    return 0
+
+
+def cmd_status(args) -> int:
+    import json
+
+    from . import config as cfgmod
+    from .config import TelemetryConfig
+    from .telemetry.zenoh_io import query
+
+    cfg = cfgmod.load(args.config)
+    tel = cfg.telemetry
+    if args.connect:
+        tel = TelemetryConfig(mode="client", listen=(), connect=(args.connect,), zenoh_config=tel.zenoh_config)
+    replies = query(f"pals/{cfg.vehicle_id}/status", tel, timeout=args.timeout)
+    if not replies:
+        print(f"palsctl: no daemon answered on pals/{cfg.vehicle_id}/status", file=sys.stderr)
+        return 1
+    for r in replies:
+        print(json.dumps(r, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="palsctl", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run the controller daemon")
+    run.add_argument("--config", "-c", help="TOML configuration (default: built-in bench defaults)")
+    run.add_argument("--cycles", type=int, help="stop after this many cycles (tests, benchmarks)")
+    run.set_defaults(func=cmd_run)
+    cc = sub.add_parser("check-config", help="validate a configuration file and its calibration")
+    cc.add_argument("file")
+    cc.set_defaults(func=cmd_check_config)
+    stp = sub.add_parser("status", help="query a running daemon's status over zenoh")
+    stp.add_argument("--config", "-c", help="the daemon's configuration (for vehicle id and endpoints)")
+    stp.add_argument("--connect", help="zenoh endpoint, e.g. tcp/127.0.0.1:7447")
+    stp.add_argument("--timeout", type=float, default=2.0)
+    stp.set_defaults(func=cmd_status)
     bl = sub.add_parser("busload", help="bus load of dbc/pals.dbc at its cycle times (worst-case stuffing)")
     bl.add_argument("--bitrate", type=int, help="bit/s (default: 1 Mbit/s and 500 kbit/s)")
     bl.add_argument("--dbc", help="DBC file (default: the packaged dbc/pals.dbc)")

@@ -81,6 +81,23 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True)
+class GainsConfig:
+    """PID gains [kp, ki, kd] in SI (N m per rad, per rad s, per rad/s); defaults are
+    the paper's Table II (PALS-PID for PID mode, FF-PID-non for the FF modes)."""
+
+    pid_pitch: tuple = (1000.0, 20000.0, 4.0)
+    pid_roll: tuple = (500.0, 5000.0, 4.0)
+    ff_pitch: tuple = (100.0, 2500.0, 2.0)
+    ff_roll: tuple = (50.0, 1500.0, 2.0)
+
+    def attitude_gains(self) -> dict:
+        from .control.gains import PID, AttitudeGains
+        pid = AttitudeGains(PID(*self.pid_pitch), PID(*self.pid_roll))
+        ff = AttitudeGains(PID(*self.ff_pitch), PID(*self.ff_roll))
+        return {"PID": pid, "FF_PID": ff, "FF_SS_PID": ff}
+
+
+@dataclass(frozen=True)
 class TelemetryConfig:
     enabled: bool = True
     mode: str = "peer"                # "peer" or "client" (to a router)
@@ -101,6 +118,7 @@ class Config:
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
+    gains: GainsConfig = field(default_factory=GainsConfig)
 
     def public(self) -> dict:
         """The running configuration for the config queryable (no secrets: the
@@ -156,7 +174,7 @@ def _section(cls, name: str, table: dict):
 
 
 def parse(doc: dict) -> Config:
-    known = {"vehicle", "bus", "loop", "control", "limits", "safety", "telemetry"}
+    known = {"vehicle", "bus", "loop", "control", "limits", "safety", "telemetry", "gains"}
     extra = set(doc) - known
     if extra:
         raise ConfigError(f"unknown section(s): {', '.join(sorted(extra))}; known: {', '.join(sorted(known))}")
@@ -182,9 +200,16 @@ def parse(doc: dict) -> Config:
         for ep in getattr(tel, k):
             if not isinstance(ep, str) or "/" not in ep:
                 raise ConfigError(f"telemetry.{k}: {ep!r} is not a zenoh endpoint like 'tcp/127.0.0.1:7447'")
+    gains = _section(GainsConfig, "gains", doc.get("gains", {}))
+    for name in ("pid_pitch", "pid_roll", "ff_pitch", "ff_roll"):
+        g = getattr(gains, name)
+        if len(g) != 3:
+            raise ConfigError(f"gains.{name}: expected [kp, ki, kd]")
+        for k, v in zip(("kp", "ki", "kd"), g):
+            _num("gains", f"{name}.{k}", v, 0.0, 1e7)
     return Config(vid, bus, _section(LoopConfig, "loop", doc.get("loop", {})),
                   _section(ControlConfig, "control", doc.get("control", {})), limits,
-                  _section(SafetyConfig, "safety", doc.get("safety", {})), tel)
+                  _section(SafetyConfig, "safety", doc.get("safety", {})), tel, gains)
 
 
 def load(path: str | Path | None) -> Config:

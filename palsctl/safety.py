@@ -85,12 +85,12 @@ class Supervisor:
             self._pending.append(Event(t, "warning", f"mode request {mode} from {source} rejected: "
                                                      "no valid calibration (PID and OFF are available)"))
             return False
-        if mode == self.requested:
-            return True
         if self.state == State.FAULT and mode != "OFF":
             self._pending.append(Event(t, "warning", f"mode request {mode} from {source} rejected: in FAULT, "
                                                      "request OFF first"))
             return False
+        if mode == self.requested and self.state != State.FAULT:
+            return True
         self._pending.append(Event(t, "info", f"mode {self.requested} -> {mode} (requested by {source})"))
         if self.state == State.FAULT and mode == "OFF":
             self._to(State.INIT, t, "fault acknowledged by an OFF request")

@@ -1,0 +1,52 @@
+"""Configuration: bad values exit 2 naming the field; the example passes."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from palsctl.config import load, parse
+from palsctl.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parent.parent
+PALSCTL = str(Path(sys.executable).with_name("palsctl"))
+
+
+@pytest.mark.parametrize("toml,field", [
+    ("[gains]\npid_roll = [-500.0, 5000.0, 4.0]\n", "gains.pid_roll.kp: -500.0 outside"),
+    ("[limits]\ntorque_nm = [300.0, 166.0, 165.0, 165.0]\n", "limits.torque_nm[0]: 300.0 outside [0.0, 273.0]"),
+    ("[control]\nmode = \"SPORT\"\n", "control.mode: 'SPORT' not one of OFF, PID, FF_PID, FF_SS_PID"),
+    ("[control]\nmode = \"FF_PID\"\ncalibration = \"/nonexistent/cal.json\"\n",
+     "control.calibration: mode FF_PID needs a valid calibration"),
+    ("[loop]\nrate_hz = 5000\n", "loop.rate_hz: 5000 outside [50.0, 2000.0]"),
+    ("[loop]\nclock = \"sundial\"\n", "loop.clock: 'sundial' not one of timer, frame"),
+    ("[bus]\ninterface = \"pcan\"\n", "bus.interface: 'pcan' not one of socketcan"),
+    ("[safety]\nramp_time_s = 0.5\n", "safety.ramp_time_s: 0.5 outside"),
+    ("[telemetry]\nlisten = [\"127.0.0.1\"]\n", "telemetry.listen: '127.0.0.1' is not a zenoh endpoint"),
+    ("[loopp]\nrate_hz = 500\n", "unknown section(s): loopp"),
+    ("[loop]\nrate = 500\n", "[loop] unknown field(s): rate"),
+    ("[loop\n", "palsctl.toml"),
+])
+def test_invalid_config_exits_2_naming_the_field(tmp_path, toml, field):
+    p = tmp_path / "palsctl.toml"
+    p.write_text(toml)
+    out = subprocess.run([PALSCTL, "check-config", str(p)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert field in out.stderr
+
+
+def test_example_config_is_valid():
+    out = subprocess.run([PALSCTL, "check-config", str(ROOT / "systemd" / "palsctl.toml")],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "mode FF_PID, calibration loaded" in out.stdout
+
+
+def test_defaults_are_a_bench():
+    c = parse({})
+    assert (c.bus.interface, c.loop.rate_hz, c.control.mode) == ("virtual", 500.0, "PID")
+    assert c.telemetry.multicast_scouting is False
+    assert all(ep.startswith("tcp/127.0.0.1:") for ep in c.telemetry.listen)
+    with pytest.raises(ConfigError, match="no such configuration file"):
+        load("/nonexistent.toml")
