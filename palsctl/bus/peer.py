@@ -45,6 +45,7 @@ def run(node_names, seconds, config: BusConfig, period_scale=1.0, start_delay=0.
     rx = Receiver(codec, expected, RxLimits(timeout_periods=50.0))
     tx = Transmitter(codec)
     bus = make_bus(config, receive_ids=[codec.spec(n).frame_id for n in expected])
+    own = {s.frame_id for s in sends}          # udp_multicast echoes our own frames
     import can
 
     periods = {s.name: period if period else s.period * period_scale for s in sends}
@@ -69,13 +70,14 @@ def run(node_names, seconds, config: BusConfig, period_scale=1.0, start_delay=0.
             timeout = max(0.0, min(due.values(), default=end) - time.monotonic())
             msg = bus.recv(timeout=timeout)
             while msg is not None:
-                rx.on_frame(msg.arbitration_id, msg.data, time.monotonic())
+                if msg.arbitration_id not in own:
+                    rx.on_frame(msg.arbitration_id, msg.data, time.monotonic())
                 msg = bus.recv(timeout=0.0)
         # drain what is still in flight
         drain_end = time.monotonic() + 0.5
         while time.monotonic() < drain_end:
             msg = bus.recv(timeout=0.05)
-            if msg is not None:
+            if msg is not None and msg.arbitration_id not in own:
                 rx.on_frame(msg.arbitration_id, msg.data, time.monotonic())
     finally:
         bus.shutdown()

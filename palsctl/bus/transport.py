@@ -54,10 +54,13 @@ def non_loopback_interfaces() -> list[str]:
 
 
 def make_bus(config: BusConfig, receive_ids=None) -> can.BusABC:
-    """Open the bus; ``receive_ids`` (frame IDs) become receive filters (in the
-    kernel on socketcan, in python-can otherwise)."""
+    """Open the bus; on socketcan ``receive_ids`` (frame IDs) become kernel receive
+    filters. Elsewhere no filter is installed: python-can filters those in software
+    inside ``recv``, and ``recv(timeout=0)`` then returns None after the first
+    filtered-out frame, which would stall a loop that drains with it; the
+    receive states count or ignore foreign frames instead."""
     filters = None
-    if receive_ids is not None:
+    if receive_ids is not None and config.interface == "socketcan":
         filters = [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in receive_ids]
     kwargs = {}
     if config.interface == "udp_multicast":

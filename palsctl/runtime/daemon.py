@@ -115,6 +115,9 @@ class Daemon:
                 dt = period if t_prev is None else now - t_prev
                 t_prev = now
                 node.cycle(now, dt)
+                if node.decision.events:
+                    for e in node.decision.events:      # journald gets every transition with its reason
+                        getattr(log, "warning" if e.level != "info" else "info")("%s", e.message)
                 if self.controller_hook is not None:
                     self.controller_hook(self, now)
                 if now - last_ping >= wd_every:
@@ -130,6 +133,8 @@ class Daemon:
                 if max_cycles is not None and node.cycles >= max_cycles:
                     break
             self._ramp_out(period)
+            log.info("stopped after %d cycles, %d overruns, telemetry dropped %d",
+                     node.cycles, node.overruns, self.sink.dropped)
         finally:
             self.notifier.notify("STOPPING=1")
             self.close()

@@ -60,6 +60,7 @@ class ControlNode:
         self._cmd = codec.spec("Rocker_Torque_Cmd")
         self._status = codec.spec("Controller_Status")
         self._optional = {m for m, _, _ in INPUT_MAP.values()} - set(REQUIRED)
+        self._own_ids = {s.frame_id for s in codec.sent_by("PALSCTL")}   # echoes on udp_multicast
         self._next_status = 0.0
         self._next_tel = 0.0
         self._tel_period = 1.0 / config.telemetry.rate_hz
@@ -86,7 +87,7 @@ class ControlNode:
             msg = self.bus.recv(timeout=0.0)
             if msg is None:
                 return seen
-            if msg.is_error_frame or msg.is_remote_frame:
+            if msg.is_error_frame or msg.is_remote_frame or msg.arbitration_id in self._own_ids:
                 continue
             self.rx.on_frame(msg.arbitration_id, msg.data, t)
             if msg.arbitration_id == trigger_id:
