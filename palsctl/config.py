@@ -62,7 +62,7 @@ class LoopConfig:
 class ControlConfig:
     mode: str = "PID"
     calibration: str = ""             # empty: the packaged calibration
-    accel_source: str = "driver"      # "driver" (paper s II-A) or "imu"
+    accel_source: str = "driver"      # "driver" (paper s II-A), "imu" or "kalman"
 
 
 @dataclass(frozen=True)
@@ -137,7 +137,7 @@ _RANGES = {
 }
 _CHOICES = {
     "loop": {"clock": ("timer", "frame")},
-    "control": {"mode": MODES, "accel_source": ("driver", "imu")},
+    "control": {"mode": MODES, "accel_source": ("driver", "imu", "kalman")},
     "telemetry": {"mode": ("peer", "client")},
 }
 

@@ -44,9 +44,14 @@ class ControlNode:
         dt = 1.0 / config.loop.rate_hz
         self.controllers = {"PID": Controller("PID", None, limits, dt, gains)}
         if calibration is not None:
+            source = config.control.accel_source
             for mode in ("FF_PID", "FF_SS_PID"):
-                self.controllers[mode] = Controller(mode, calibration, limits, dt, gains,
-                                                    accel_source=config.control.accel_source)
+                estimator = None
+                if source == "kalman":
+                    from ..estimation.kalman import from_calibration
+                    estimator = from_calibration(calibration, dt)
+                self.controllers[mode] = Controller(mode, calibration, limits, dt, gains, estimator=estimator,
+                                                    accel_source="imu" if source == "imu" else "driver")
         self.supervisor = Supervisor(requested="OFF", ff_available=calibration is not None,
                                      ramp_time=s.ramp_time_s, recovery_cycles=s.recovery_cycles,
                                      overrun_limit_per_s=s.overrun_limit_per_s)

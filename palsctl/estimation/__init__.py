@@ -1,0 +1,1 @@
+"""Acceleration estimation for the feedforward."""
