@@ -1,0 +1,121 @@
+"""Daemon figures (issue 5). Prints medians and ratios; asserts nothing.
+
+  .venv/bin/python benchmarks/daemon_speed.py [--seconds 30]
+
+1. per-cycle compute (drain + decode all inputs, estimate, control, supervise,
+   gate, encode, enqueue telemetry), FF_PID, in lockstep against a scripted peer;
+2. wake latency of the real timer loop (500 Hz) beside `cyclictest` (rt-tests)
+   run at the same time with the same policy (SCHED_OTHER unless --fifo), same
+   period: p50 / p99 / max of both and the p99 ratio;
+3. resident memory at start and after the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+import can  # noqa: E402
+
+from helpers import ScriptedPlant, measurements  # noqa: E402
+from palsctl.bus.codec import BusCodec  # noqa: E402
+from palsctl.config import parse  # noqa: E402
+from palsctl.control.feedforward import default_calibration_path, load_calibration  # noqa: E402
+from palsctl.runtime.daemon import Daemon  # noqa: E402
+from palsctl.runtime.node import ControlNode  # noqa: E402
+from palsctl.telemetry.sink import QueueSink  # noqa: E402
+
+
+def rss_mb() -> float:
+    for line in open("/proc/self/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def compute(n: int = 20000) -> None:
+    cfg = parse({"bus": {"channel": "bench-c"}, "control": {"mode": "FF_PID"}})
+    a, b = can.Bus(interface="virtual", channel="bench-c"), can.Bus(interface="virtual", channel="bench-c")
+    sink = QueueSink(256)
+    node = ControlNode(cfg, BusCodec(), a, sink, load_calibration(default_calibration_path(), "pals-suv"))
+    plant = ScriptedPlant(b)
+    m = measurements(roll=0.02, steering_wheel_angle=0.5, vehicle_speed=25.0)
+    times = []
+    for k in range(n):
+        plant.send(m)
+        t = k * 0.002
+        t0 = time.perf_counter_ns()
+        node.drain(t)
+        node.cycle(t, 0.002)
+        times.append(time.perf_counter_ns() - t0)
+        if k % 64 == 0:
+            sink.take(0.0)
+            while b.recv(timeout=0.0) is not None:
+                pass
+    a.shutdown()
+    b.shutdown()
+    us = np.array(times[1000:]) / 1000
+    print(f"per-cycle compute (FF_PID, drain..enqueue): median {np.median(us):.1f} us, "
+          f"p99 {np.percentile(us, 99):.1f} us, max {us.max():.0f} us ({len(us)} cycles)")
+
+
+def latency(seconds: float, fifo: bool) -> None:
+    cfg = parse({"bus": {"channel": "bench-l"}, "telemetry": {"enabled": False},
+                 "loop": {"realtime": fifo, "priority": 80}})
+    lat = []
+    d = Daemon(cfg, controller_hook=lambda dm, now: lat.append(dm.node.wake_latency_ns))
+    cyc = None
+    if shutil.which("cyclictest"):
+        args = ["cyclictest", "-q", "-m", "-i", "2000", "-l", str(int(seconds * 500)), "-h", "20000"]
+        if fifo:
+            args += ["-p", "80"]
+        cyc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    start_rss = rss_mb()
+    d.run(max_cycles=int(seconds * 500))
+    end_rss = rss_mb()
+    us = np.array(lat[500:]) / 1000
+    print(f"palsctl loop wake latency ({'SCHED_FIFO 80' if fifo else 'SCHED_OTHER'}), {len(us)} cycles: "
+          f"p50 {np.median(us):.0f} us, p99 {np.percentile(us, 99):.0f} us, max {us.max():.0f} us; "
+          f"overruns {d.node.overruns}")
+    if cyc is not None:
+        out, _ = cyc.communicate(timeout=seconds + 60)
+        hist = {}
+        for line in out.splitlines():
+            mm = re.match(r"^(\d+)\s+(\d+)$", line.strip())
+            if mm:
+                hist[int(mm.group(1))] = int(mm.group(2))
+        mx = re.search(r"# Max Latencies:\s+(\d+)", out)
+        if hist:
+            vals = np.repeat(np.array(list(hist.keys())), np.array(list(hist.values())))
+            p50, p99 = np.median(vals), np.percentile(vals, 99)
+            print(f"cyclictest same period, same time:                    p50 {p50:.0f} us, p99 {p99:.0f} us, "
+                  f"max {mx.group(1) if mx else '?'} us")
+            print(f"p99 ratio palsctl / cyclictest: {np.percentile(us, 99) / max(p99, 1):.1f}")
+    else:
+        print("cyclictest not installed (apt-get install rt-tests): no side-by-side figure")
+    print(f"RSS: {start_rss:.0f} MB at start of the loop, {end_rss:.0f} MB after {seconds:.0f} s "
+          f"(growth {end_rss - start_rss:+.1f} MB)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--fifo", action="store_true", help="SCHED_FIFO for both (needs root/CAP_SYS_NICE)")
+    args = ap.parse_args()
+    compute()
+    latency(args.seconds, args.fifo)
+
+
+if __name__ == "__main__":
+    main()
