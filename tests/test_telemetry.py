@@ -86,3 +86,61 @@ def test_slow_and_many_subscribers_drop_instead_of_slowing_the_loop():
     assert node.cycles >= 1500
     assert d.sink.dropped > 0
     assert d.sink.offered > 0 and got, "the subscribers did receive telemetry"
+
+
+def test_production_acl_under_a_private_netns(tmp_path):
+    """The shipped zenoh-production.json5 (TLS, user/password, deny-by-default
+    ACL) in a private network namespace: an unauthenticated client and a wrong
+    password are refused; a dashboard receives telemetry but its mode request is
+    denied; an operator's mode request reaches the daemon."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from palsctl.bus.netns import netns_available, run_in_netns
+    if not netns_available() or not shutil.which("openssl"):
+        pytest.skip("needs unshare -n (root) and openssl")
+    sh = lambda *a: subprocess.run(a, cwd=tmp_path, check=True, capture_output=True)  # noqa: E731
+    sh("openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem",
+       "-days", "2", "-subj", "/CN=pals-test-ca")
+    sh("openssl", "req", "-newkey", "rsa:2048", "-nodes", "-keyout", "palsctl-key.pem", "-out", "srv.csr",
+       "-subj", "/CN=localhost")
+    (tmp_path / "ext.cnf").write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
+    sh("openssl", "x509", "-req", "-in", "srv.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial",
+       "-out", "palsctl.pem", "-days", "2", "-extfile", "ext.cnf")
+    root = Path(__file__).resolve().parent.parent
+    r = run_in_netns([[sys.executable, str(Path(__file__).with_name("acl_probe.py")), str(tmp_path),
+                       str(root / "systemd" / "zenoh-production.json5")]], timeout=60, workdir=tmp_path)
+    assert r.returncodes == [0], r.stderr
+    v = json.loads(r.stdout[0])
+    assert not v["anonymous"]["connected"] and not v["bad_password"]["connected"]
+    assert v["dashboard"]["connected"] and v["dashboard"]["telemetry_received"]
+    assert not v["dashboard"]["mode_request_accepted"]
+    assert v["operator"]["connected"] and v["operator"]["mode_request_accepted"]
+
+
+def test_mode_request_over_zenoh_is_checked():
+    port = _port()
+    cfg = parse({"bus": {"channel": "zmode"}, "loop": {"freeze_gc": False},
+                 "telemetry": {"listen": [f"tcp/127.0.0.1:{port}"]}})
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    sent = {"n": 0}
+    holder = {}
+
+    def hook(daemon, now):
+        if daemon.node.cycles == 50:
+            holder["s"] = zenoh.open(conf)
+        if daemon.node.cycles in (300, 400) and "s" in holder:
+            holder["s"].put(f"pals/{cfg.vehicle_id}/mode_request", "TURBO" if sent["n"] == 0 else "OFF")
+            sent["n"] += 1
+
+    d = Daemon(cfg, controller_hook=hook)
+    d.run(max_cycles=700)
+    holder["s"].close()
+    msgs = [e.message for e in d.node.events]
+    assert any("'TURBO' from zenoh rejected: unknown mode" in m for m in msgs)
+    assert any("PID -> OFF (requested by zenoh)" in m for m in msgs)

@@ -114,6 +114,9 @@ class Daemon:
                         continue
                 dt = period if t_prev is None else now - t_prev
                 t_prev = now
+                if self.telemetry is not None:
+                    while self.telemetry.mode_requests:
+                        node.supervisor.request_mode(self.telemetry.mode_requests.popleft(), now, "zenoh")
                 node.cycle(now, dt)
                 if node.decision.events:
                     for e in node.decision.events:      # journald gets every transition with its reason

@@ -3,7 +3,9 @@ draining the loop's bounded queue, queryables for status and config, and the
 liveliness token. Defaults keep zenoh on loopback with multicast scouting off.
 
 Keys: pals/<vid>/telemetry/{estimate,torque,loop}, pals/<vid>/status,
-pals/<vid>/events, pals/<vid>/config (queryable), pals/<vid>/alive/palsctl.
+pals/<vid>/events, pals/<vid>/config (queryable), pals/<vid>/alive/palsctl, and
+pals/<vid>/mode_request (subscribed: a mode name; the production ACL lets only
+an operator put it). Requests go to ``mode_requests`` for the loop to check.
 Payloads are JSON (schemas in ``schemas``).
 """
 
@@ -13,6 +15,7 @@ import json
 import logging
 import math
 import threading
+from collections import deque
 
 import zenoh
 
@@ -54,6 +57,9 @@ class ZenohTelemetry:
             self.session.declare_queryable(f"{self.prefix}/config", self._on_config_query),
         ]
         self._token = self.session.liveliness().declare_token(f"{self.prefix}/alive/palsctl")
+        self.mode_requests: deque = deque(maxlen=16)      # appended by zenoh's thread, read by the loop
+        self._mode_sub = self.session.declare_subscriber(
+            f"{self.prefix}/mode_request", lambda s: self.mode_requests.append(s.payload.to_string().strip()))
         self._thread = threading.Thread(target=self._run, name="palsctl-telemetry", daemon=True)
         self._thread.start()
 
@@ -90,6 +96,7 @@ class ZenohTelemetry:
         self._thread.join(timeout=2.0)
         try:
             self._token.undeclare()
+            self._mode_sub.undeclare()
             for q in self._queryables:
                 q.undeclare()
             for p in self._pubs.values():
