@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .manoeuvres import ConstantDeceleration, SlowRampSteer
+from .manoeuvres import ConstantDeceleration, Sinusoid, SlowRampSteer, StepSteer
 from .params import Vehicle, load_vehicle
 from .sim import simulate
 
@@ -90,10 +90,38 @@ def braking_points(v: Vehicle):
     return np.array(axs), np.array(dfs)
 
 
+LAG_GRID = np.round(np.arange(0.0, 0.601, 0.01), 2)
+
+
+def lateral_lag(v: Vehicle, facts: dict) -> float:
+    """The first-order lag [s] that makes the steady-state lateral estimate best
+    follow the car's lateral acceleration (least summed RMSE over a step steer and
+    a 0.6 Hz sinusoid on the PALS-PID car)."""
+    from palsctl.control.input_model import DriverInputModel, InputModelFacts
+    model = DriverInputModel(InputModelFacts(**facts, lateral_lag=0.0))
+    runs = []
+    for man in (StepSteer(), Sinusoid(frequency=0.6, amplitude=0.35)):
+        r = simulate(v, man, controller=_controller(), sensors=False)
+        ss = np.array([model.lateral(s, vx) for s, vx in zip(r["steer"], r["vx"])])
+        runs.append((r.t[1] - r.t[0], ss, r["ay"]))
+    cost = []
+    for tau in LAG_GRID:
+        total = 0.0
+        for dt, ss, ay in runs:
+            a = 1.0 - np.exp(-dt / tau) if tau > 0 else 1.0
+            y = np.empty_like(ss)
+            y[0] = ss[0]
+            for k in range(1, len(ss)):
+                y[k] = y[k - 1] + a * (ss[k] - y[k - 1])
+            total += float(np.sqrt(np.mean((y - ay) ** 2)))
+        cost.append(total)
+    return float(LAG_GRID[int(np.argmin(cost))])
+
+
 def input_model(v: Vehicle, r) -> dict:
     """The driver-input acceleration model: understeer curve fitted on the
     cornering run (delta = (L/v^2 + K) ay + K3 ay^3), pedal maps from the
-    drivetrain parameters."""
+    drivetrain parameters, lateral lag fitted on transient runs."""
     t = r.t
     m = (t > 2.0) & (r["ay"] <= AY_MAX) & (r["ay"] > 0.2)
     a, vx = r["ay"][m], r["vx"][m]
@@ -102,14 +130,16 @@ def input_model(v: Vehicle, r) -> dict:
     (k1, k3), *_ = np.linalg.lstsq(A, delta - v.wheelbase * a / vx**2, rcond=None)
     mass, rw = v.total_mass, v.front.wheel_radius
     brake = 2 * (v.front.brake_torque_max + v.rear.brake_torque_max) / (rw * mass)
-    return {"steering_ratio": v.steering.ratio, "wheelbase": v.wheelbase,
-            "understeer": float(k1), "understeer_cubic": float(k3),
-            "ay_max": 0.9 * v.tyre.mu_y * 9.81,
-            "drive_accel_max": v.powertrain.drive_torque_max / (rw * mass),
-            "drive_power_per_mass": v.powertrain.drive_power_max / mass,
-            "brake_accel_max": min(brake, v.tyre.mu_x * 9.81),
-            "drag_per_mass": 0.5 * v.aero.air_density * v.aero.drag_coefficient * v.aero.frontal_area / mass,
-            "rolling_resistance": v.tyre.rolling_resistance}
+    facts = {"steering_ratio": v.steering.ratio, "wheelbase": v.wheelbase,
+             "understeer": float(k1), "understeer_cubic": float(k3),
+             "ay_max": 0.9 * v.tyre.mu_y * 9.81,
+             "drive_accel_max": v.powertrain.drive_torque_max / (rw * mass),
+             "drive_power_per_mass": v.powertrain.drive_power_max / mass,
+             "brake_accel_max": min(brake, v.tyre.mu_x * 9.81),
+             "drag_per_mass": 0.5 * v.aero.air_density * v.aero.drag_coefficient * v.aero.frontal_area / mass,
+             "rolling_resistance": v.tyre.rolling_resistance}
+    facts["lateral_lag"] = lateral_lag(v, facts)
+    return facts
 
 
 def fit(v: Vehicle | None = None) -> dict:

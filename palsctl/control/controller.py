@@ -80,7 +80,7 @@ class Controller:
         if accel_source not in ("driver", "imu"):
             raise ValueError(f"accel_source: {accel_source!r} not one of driver, imu")
         if estimator is None and accel_source == "driver" and calibration is not None:
-            estimator = calibration.inputs
+            estimator = calibration.inputs.fresh()
         self.estimator = estimator
         if mode == "FF_PID":
             self.model = calibration.fitted
@@ -92,6 +92,8 @@ class Controller:
 
     def reset(self) -> None:
         self.pid.reset()
+        if self.estimator is not None and hasattr(self.estimator, "reset"):
+            self.estimator.reset()
         self.last = [0.0, 0.0, 0.0, 0.0]
         self.saturated = (0, 0, 0, 0)
         self.t_last = None

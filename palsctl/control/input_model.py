@@ -5,7 +5,11 @@ position").
 
 Lateral: the steady-state single-track gain with a fitted understeer curve,
     delta = (L / v^2 + K) ay + K3 ay^3,    delta = steering-wheel angle / ratio,
-solved for ay (Newton), capped at the car's lateral limit.
+solved for ay (Newton), capped at the car's lateral limit, then passed through
+the first-order lag ``lateral_lag`` fitted on the plant (how far the car's
+lateral acceleration trails the steady-state gain; ~0.3 s here). Without it the
+feedforward leads the chassis at every frequency and the sinusoid's roll rose
+to 200-500 % of passive at 0.6-1 Hz; with it, 5-44 % (measured).
 Longitudinal: the pedal maps of the drivetrain (torque- then power-limited
 drive, brake torque capped at the ABS-limited deceleration) less drag and
 rolling resistance.
@@ -37,11 +41,22 @@ class InputModelFacts:
     brake_accel_max: float         # [m/s^2] full pedal, ABS-limited
     drag_per_mass: float           # 0.5 rho Cd A / m [1/m]
     rolling_resistance: float      # [-]
+    lateral_lag: float             # [s] first-order lag of the lateral estimate
 
 
 class DriverInputModel:
+    """Stateful (the lag): give each controller its own with ``fresh()``."""
+
     def __init__(self, f: InputModelFacts):
         self.f = f
+        self.reset()
+
+    def fresh(self) -> "DriverInputModel":
+        return DriverInputModel(self.f)
+
+    def reset(self) -> None:
+        self._ay = None
+        self._t = None
 
     def lateral(self, steering_wheel_angle: float, speed: float) -> float:
         f = self.f
@@ -68,5 +83,11 @@ class DriverInputModel:
         return ax if v > 0.2 or ax > 0.0 else 0.0     # a stopped car does not decelerate
 
     def update(self, m, t: float) -> tuple[float, float]:
-        return (self.longitudinal(m.throttle, m.brake, m.vehicle_speed),
-                self.lateral(m.steering_wheel_angle, m.vehicle_speed))
+        target = self.lateral(m.steering_wheel_angle, m.vehicle_speed)
+        if self._ay is None or self.f.lateral_lag <= 0.0:
+            self._ay = target
+        else:
+            dt = min(max(t - self._t, 0.0), 0.1)
+            self._ay += (1.0 - math.exp(-dt / self.f.lateral_lag)) * (target - self._ay)
+        self._t = t
+        return self.longitudinal(m.throttle, m.brake, m.vehicle_speed), self._ay
