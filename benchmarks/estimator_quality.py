@@ -1,6 +1,8 @@
-"""Estimator quality (issue 5): RMSE of ax/ay against the plant's truth and the
-lead on the steering-driven ay rise, Kalman vs the raw IMU (gravity removed) vs
-the driver-input model alone, in the step steer and the 35 mph fishhook.
+"""Estimator quality (issue 5): RMSE of ay/ax against the plant's truth and the
+lead on the steering-driven ay rise over the raw IMU (gravity removed), for the
+Kalman filter, the raw IMU and the driver-input model alone. The measurements
+are recorded from closed-loop FF-PID-non runs (the car the estimate serves) in
+the step steer and the 35 mph fishhook, then replayed through each estimator.
 
   .venv/bin/python benchmarks/estimator_quality.py
 """
@@ -9,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from palsctl.control.controller import Controller, TorqueLimits
 from palsctl.control.feedforward import default_calibration_path, load_calibration
 from palsctl.control.inputs import kinematic_accelerations
 from palsctl.estimation.kalman import from_calibration
@@ -17,45 +20,52 @@ from plant_sim.params import load_vehicle
 from plant_sim.sim import simulate
 
 
-class Probe:
-    """Runs the estimators on the measurements; commands zero torque (passive-like)."""
+class Recording:
+    """Wraps the controller and keeps every measurement it was given."""
 
-    def __init__(self, cal):
-        self.kf = from_calibration(cal)
-        self.inputs = cal.inputs
-        self.rows = []
+    def __init__(self, controller):
+        self.c = controller
+        self.samples = []
 
     def update(self, m, t):
-        kx, ky = self.kf.update(m, t)
-        ix, iy = kinematic_accelerations(m)
-        dy = self.inputs.lateral(m.steering_wheel_angle, m.vehicle_speed)
-        self.rows.append((t, kx, ky, ix, iy, dy))
-        return (0.0, 0.0, 0.0, 0.0)
+        self.samples.append((t, m))
+        return self.c.update(m, t)
 
 
-def rise_time(t, y, level):
+def first_crossing(t, y, level):
     k = np.nonzero(y >= level)[0]
     return t[k[0]] if len(k) else np.nan
+
+
+def evaluate(cal, man):
+    rec = Recording(Controller("FF_PID", cal, TorqueLimits((273.0,) * 4)))
+    r = simulate(load_vehicle("pals"), man, controller=rec, seed=3)
+    t = np.array([s[0] for s, _ in zip(rec.samples, range(len(rec.samples)))])
+    n = len(t)
+    truth_ay, truth_ax = r["ay"][:n], r["ax"][:n]
+    kf, drv = from_calibration(cal), cal.inputs.fresh()
+    est = {"Kalman": [], "IMU": [], "driver model": []}
+    for tt, m in rec.samples:
+        est["Kalman"].append(kf.update(m, tt))
+        est["IMU"].append(kinematic_accelerations(m))
+        est["driver model"].append(drv.update(m, tt))
+    m = t > man.t_start - 0.5
+    level = 0.5 * np.max(truth_ay[(t > man.t_start) & (t < man.t_start + 0.6)])
+    t_imu = first_crossing(t, np.array(est["IMU"])[:, 1], level)
+    out = []
+    for name, e in est.items():
+        e = np.array(e)
+        ay_rmse = float(np.sqrt(np.mean((e[m, 1] - truth_ay[m]) ** 2)))
+        ax_rmse = float(np.sqrt(np.mean((e[m, 0] - truth_ax[m]) ** 2)))
+        lead = 1000 * (t_imu - first_crossing(t, e[:, 1], level))
+        out.append(f"{name}: ay {ay_rmse:.3f}, ax {ax_rmse:.3f} m/s^2 RMSE, lead over IMU {lead:+.0f} ms")
+    print(f"{man.name:<11} " + " | ".join(out))
 
 
 def main() -> None:
     cal = load_calibration(default_calibration_path(), "pals-suv")
     for man in (StepSteer(), make_fishhook(35)):
-        probe = Probe(cal)
-        r = simulate(load_vehicle("pals"), man, controller=probe, seed=3)
-        est = np.array(probe.rows)
-        t = est[:, 0]
-        n = len(t)
-        ay_true, ax_true = r["ay"][:n], r["ax"][:n]
-        m = t > man.t_start - 0.5
-        rm = lambda a, b: float(np.sqrt(np.mean((a[m] - b[m]) ** 2)))  # noqa: E731
-        level = 0.5 * np.max(ay_true[t < man.t_start + 0.6])
-        lead_kf = rise_time(t, ay_true, level) - rise_time(t, est[:, 2], level)
-        lead_imu = rise_time(t, ay_true, level) - rise_time(t, est[:, 4], level)
-        print(f"{man.name:<11} ay RMSE: Kalman {rm(est[:, 2], ay_true):.3f}, IMU {rm(est[:, 4], ay_true):.3f}, "
-              f"driver model {rm(est[:, 5], ay_true):.3f} m/s^2 | ax RMSE: Kalman {rm(est[:, 1], ax_true):.3f}, "
-              f"IMU {rm(est[:, 3], ax_true):.3f} | 50 % ay rise: Kalman leads truth by {1000 * lead_kf:.0f} ms, "
-              f"IMU by {1000 * lead_imu:.0f} ms")
+        evaluate(cal, man)
 
 
 if __name__ == "__main__":

@@ -15,12 +15,14 @@ Axle cornering stiffnesses Cf, Cr come from the calibration (the fitted
 understeer gradient at the fitted speed); mass, yaw inertia and axle positions
 from its vehicle facts.
 
-Tuning measured on plant runs (benchmarks/estimator_quality.py): R = diag(0.002
-rad/s, 0.15, 0.05 m/s^2)^2, Q = diag(0.3 m/s, 0.05 rad/s, 0.5 m/s^2)^2 dt. It
-is only level with the raw IMU so far (ay RMSE 0.262 vs 0.266 m/s^2 in the step
-steer, 0.107 vs 0.112 in the 35 mph fishhook; ax worse, 0.099 vs 0.048) and
-shows no lead: the steering sensor's own 5 ms delay and the model error leave
-nothing to gain. Selectable (``control.accel_source = "kalman"``), not default.
+Tuning measured on plant runs (benchmarks/estimator_quality.py, measurements
+recorded in closed-loop FF-PID-non runs and replayed): R = diag(0.002 rad/s,
+0.15, 0.05 m/s^2)^2, Q = diag(0.3 m/s, 0.05 rad/s, 0.5 m/s^2)^2 dt. Against
+the raw IMU it is only marginally better on ay (RMSE 0.059 vs 0.064 m/s^2 in
+the step steer, 0.068 vs 0.070 in the 35 mph fishhook), worse on ax (0.046 vs
+0.041) and leads the IMU's 50 % ay rise by 0-2 ms: the steering sensor's own
+5 ms delay and the model error leave little to gain. Selectable
+(``control.accel_source = "kalman"``), not the default.
 """
 
 from __future__ import annotations
