@@ -14,11 +14,11 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The main job. Until the CAN bench lands (issue 6) this runs the batch plant:
-# the 50 mph fishhook and the ISO step steer on the passive car.
+# The main job: the real palsctl daemon and the plant node closing the loop over
+# a CAN bus (vcan0, else udp_multicast in a private netns, else in-process), in
+# lockstep, with the batch results beside it: the 50 mph fishhook, FF-PID-non.
 bench: $(STAMP)
-	$(VENV)/bin/plant-sim run --manoeuvre fishhook --mes-mph 50 --config passive --out runs/bench-fishhook
-	$(VENV)/bin/plant-sim run --manoeuvre step-steer --config passive --out runs/bench-step-steer
+	$(VENV)/bin/plant-sim bench --manoeuvre fishhook --mes-mph 50 --mode FF_PID --out runs
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2 tests

@@ -38,7 +38,7 @@ def cmd_run(args) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     cfg = cfgmod.load(args.config)
-    daemon = Daemon(cfg)
+    daemon = Daemon(cfg, idle_exit=args.idle_exit)
     daemon.install_signal_handlers()
     return daemon.run(max_cycles=args.cycles)
 
@@ -82,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run the controller daemon")
     run.add_argument("--config", "-c", help="TOML configuration (default: built-in bench defaults)")
     run.add_argument("--cycles", type=int, help="stop after this many cycles (tests, benchmarks)")
+    run.add_argument("--idle-exit", type=float, help="with clock = frame: stop after this many seconds "
+                     "without a trigger frame (a bench's end)")
     run.set_defaults(func=cmd_run)
     cc = sub.add_parser("check-config", help="validate a configuration file and its calibration")
     cc.add_argument("file")

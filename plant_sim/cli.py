@@ -92,6 +92,67 @@ def cmd_study(args) -> int:
     return 0
 
 
+def cmd_node(args) -> int:
+    import json
+
+    from palsctl.bus.transport import BusConfig, make_bus
+
+    from .manoeuvres import get_manoeuvre
+    from .node import PlantNode
+    from .params import load_vehicle
+    from .summary import summarize
+
+    import can
+
+    opts = {"mes_mph": args.mes_mph} if args.manoeuvre == "fishhook" else {}
+    man = get_manoeuvre(args.manoeuvre, **opts)
+    bus = make_bus(BusConfig(args.interface, args.channel))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    time_start = __import__("time").monotonic()
+    # give the controller time to open its bus
+    while __import__("time").monotonic() - time_start < args.start_delay:
+        bus.recv(timeout=0.05)
+    node = PlantNode(load_vehicle(args.config, args.payload), man, bus, clock=args.clock)
+    with can.Logger(str(out / "bus.log")) as logger:
+        node.listeners.append(logger)
+        result = node.run()
+    bus.shutdown()
+    result.save_npz(out / "timeseries.npz")
+    meta = dict(result.meta, summary=summarize(result))
+    (out / "node.json").write_text(json.dumps(meta, indent=2, default=str))
+    print(json.dumps({k: v for k, v in meta.items() if k != "summary"}))
+    return 0
+
+
+def cmd_bench(args) -> int:
+    import json
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from .bench import run_bench
+
+    console = Console()
+    with console.status("bench: palsctl + plant node over CAN, lockstep ..."):
+        s = run_bench(args.manoeuvre, args.mes_mph, args.mode, args.transport, args.out)
+    t = Table(title=f"bench: {s['manoeuvre']} with {s['mode']} over {s['transport']}")
+    t.add_column("run")
+    t.add_column("outcome")
+    t.add_column("roll RMS [deg]", justify="right")
+    t.add_row("bench (palsctl over CAN)", s["bench"]["outcome"], f"{s['bench']['roll_rms_deg']:.3f}")
+    for k, v in s["batch"].items():
+        t.add_row(f"batch {k}", v["outcome"], f"{v['roll_rms_deg']:.3f}")
+    console.print(t)
+    console.print(f"bench / batch roll RMS: {s['bench_vs_batch_roll_rms_ratio']:.4f}; "
+                  f"roll peak {s['bench']['roll_peak_deg']:.2f} deg; lifts {s['bench']['two_wheel_lifts']}")
+    console.print(f"bus: {json.dumps(s['bus'])}")
+    console.print(f"loop: {json.dumps(s['loop'])[:400]}")
+    console.print(f"artefacts in {s['run_dir']}/ (timeseries.npz, bus.log, plot, summary.json); "
+                  f"{s['wall_s']:.1f} s wall")
+    return 0
+
+
 def cmd_list(args) -> int:
     from .manoeuvres import MANOEUVRES
     from .params import configuration_names, payload_names
@@ -126,6 +187,24 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--out", default="results")
     st.add_argument("--workers", type=int, default=None)
     st.set_defaults(func=cmd_study)
+    nd = sub.add_parser("node", help="run the plant as a CAN node (the bench side of the bus)")
+    nd.add_argument("--manoeuvre", "-m", default="fishhook")
+    nd.add_argument("--mes-mph", type=float, default=50.0)
+    nd.add_argument("--config", "-c", default="pals")
+    nd.add_argument("--payload", default="nominal")
+    nd.add_argument("--interface", default="virtual")
+    nd.add_argument("--channel", default="pals")
+    nd.add_argument("--clock", default="lockstep", help="lockstep or realtime")
+    nd.add_argument("--start-delay", type=float, default=2.0, help="wait for the controller [s]")
+    nd.add_argument("--out", default="runs/node")
+    nd.set_defaults(func=cmd_node)
+    bn = sub.add_parser("bench", help="palsctl + plant node over CAN in lockstep, with batch runs beside it")
+    bn.add_argument("--manoeuvre", "-m", default="fishhook")
+    bn.add_argument("--mes-mph", type=float, default=50.0)
+    bn.add_argument("--mode", default="FF_PID")
+    bn.add_argument("--transport", choices=("vcan", "netns", "virtual"), help="default: the best available")
+    bn.add_argument("--out", default="runs")
+    bn.set_defaults(func=cmd_bench)
     ls = sub.add_parser("list", help="list manoeuvres, configurations and payloads")
     ls.set_defaults(func=cmd_list)
     return p

@@ -3,7 +3,10 @@
 * ``clock = "timer"``: absolute monotonic deadlines; a late wake-up skips the
   missed periods (no catch-up burst) and counts them as overruns.
 * ``clock = "frame"``: one cycle per received trigger frame (the last sensor
-  frame of each period), as sensor-synchronous ECUs do.
+  frame of each period), as sensor-synchronous ECUs do. Time then advances by
+  one period per trigger (the sensors' time base), so a lockstep bench is
+  deterministic however loaded the machine is; without triggers for 5 periods
+  wall time takes over, so a dead sensor node still goes stale.
 * sd_notify from the loop itself: READY=1 once the bus is open, WATCHDOG=1 at
   most every half watchdog period (so a stuck loop stops the pings), STATUS=
   once a second, STOPPING=1 on the way out.
@@ -48,7 +51,7 @@ def load_calibration_for(config: Config):
 
 class Daemon:
     def __init__(self, config: Config, bus=None, notifier: Notifier | None = None, telemetry: bool = True,
-                 controller_hook=None):
+                 controller_hook=None, idle_exit: float | None = None):
         self.config = config
         self.codec = BusCodec()
         self.calibration = load_calibration_for(config)
@@ -67,6 +70,7 @@ class Daemon:
             self.telemetry = ZenohTelemetry(config.telemetry, config.vehicle_id, self.sink,
                                             lambda: self.node.status(time.monotonic()), config.public())
         self.controller_hook = controller_hook     # tests: called every cycle inside the loop
+        self.idle_exit = idle_exit                 # bench: stop after this long without a trigger frame [s]
         self.watchdog_pings = 0
 
     def request_stop(self, *_):
@@ -112,6 +116,10 @@ class Daemon:
                     now = self._wait_trigger(trigger, period)
                     if now is None:
                         continue
+                    if (self.idle_exit is not None and self._last_trigger_wall is not None
+                            and time.monotonic() - self._last_trigger_wall > self.idle_exit):
+                        log.info("no trigger frame for %.1f s: stopping", self.idle_exit)
+                        break
                 dt = period if t_prev is None else now - t_prev
                 t_prev = now
                 if self.telemetry is not None:
@@ -145,18 +153,27 @@ class Daemon:
 
     def _wait_trigger(self, trigger_id, period):
         """Frame clock: block until the trigger frame arrives (feeding every frame
-        to the receive states); None after 5 periods without it (so the staleness
-        checks still run once per timeout)."""
-        end = time.monotonic() + 5 * period
+        to the receive states). Returns the frame time base: +1 period per
+        trigger; after 5 periods without one, + the wall time that passed."""
+        if not hasattr(self, "_frame_t"):
+            self._frame_t = 0.0
+            self._last_trigger_wall = None          # idle-exit counts only after the first trigger
+        start = time.monotonic()
+        end = start + 5 * period
+        own = self.node._own_ids
         while not self.stop_event.is_set():
             msg = self.bus.recv(timeout=max(0.0, end - time.monotonic()))
-            now = time.monotonic()
             if msg is None:
-                return now
-            self.node.rx.on_frame(msg.arbitration_id, msg.data, now)
+                self._frame_t += time.monotonic() - start
+                return self._frame_t
+            if msg.arbitration_id in own:
+                continue
+            self.node.rx.on_frame(msg.arbitration_id, msg.data, self._frame_t + period)
             if msg.arbitration_id == trigger_id:
-                self.node.drain(now)
-                return now
+                self._frame_t += period
+                self._last_trigger_wall = time.monotonic()
+                self.node.drain(self._frame_t)
+                return self._frame_t
         return None
 
     def _ramp_out(self, period: float) -> None:

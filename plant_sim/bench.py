@@ -1,0 +1,153 @@
+"""``plant-sim bench`` (``make bench``): the real daemon closing the loop with the
+plant node over a CAN bus, in lockstep.
+
+Bus: ``vcan0`` when the kernel has it; else ``udp_multicast`` inside a private
+network namespace when this process may create one (two processes: ``palsctl
+run`` and ``plant-sim node``); else the in-process virtual bus with the daemon
+in a thread. The daemon runs unchanged except for its configuration:
+``clock = "frame"`` (one cycle per sensor set) so the pair is deterministic.
+Beside the bench run, the batch simulator runs passive, PALS-PID and the same
+scheme for comparison. Writes a run folder with the time series, a candump log
+of the bus, a plot and a summary.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+
+from . import metrics
+from .manoeuvres import get_manoeuvre
+from .params import load_vehicle
+from .plot import plot_run
+from .sim import simulate
+from .summary import summarize
+
+DEG = 180.0 / math.pi
+UDP_GROUP = "239.74.163.2"
+
+
+def choose_transport() -> str:
+    from palsctl.bus.netns import netns_available
+    from palsctl.bus.transport import vcan_available
+    if vcan_available("vcan0"):
+        return "vcan"
+    if netns_available():
+        return "netns"
+    return "virtual"
+
+
+def daemon_config(interface: str, channel: str, mode: str) -> str:
+    return (f'[bus]\ninterface = "{interface}"\nchannel = "{channel}"\n'
+            f'[loop]\nclock = "frame"\nfreeze_gc = false\n'
+            f'[control]\nmode = "{mode}"\n[limits]\ntorque_nm = [273.0, 273.0, 273.0, 273.0]\n'
+            f'[safety]\nrecovery_cycles = 25\noverrun_limit_per_s = 100000\n[telemetry]\nenabled = false\n')
+
+
+def _virtual(man, mode, vehicle, run_dir, progress):
+    from palsctl.config import load
+    from palsctl.runtime.daemon import Daemon
+
+    from .node import PlantNode
+    cfg_path = run_dir / "palsctl.toml"
+    cfg_path.write_text(daemon_config("virtual", "bench", mode))
+    ctl_bus, plant_bus = can.Bus(interface="virtual", channel="bench"), can.Bus(interface="virtual", channel="bench")
+    daemon = Daemon(load(cfg_path), bus=ctl_bus)
+    th = threading.Thread(target=daemon.run, name="palsctl", daemon=True)
+    th.start()
+    node = PlantNode(vehicle, man, plant_bus)
+    with can.Logger(str(run_dir / "bus.log")) as logger:
+        node.listeners.append(logger)
+        result = node.run(progress)
+    daemon.request_stop()
+    th.join(timeout=10)
+    plant_bus.shutdown()
+    ctl_bus.shutdown()
+    loop = {"cycles": daemon.node.cycles, "overruns": daemon.node.overruns,
+            "events": [e.message for e in daemon.node.events]}
+    return result, loop
+
+
+def _processes(man_name, man_opts, mode, run_dir, transport):
+    from palsctl.bus.netns import run_in_netns
+    interface, channel = ("socketcan", "vcan0") if transport == "vcan" else ("udp_multicast", UDP_GROUP)
+    cfg_path = run_dir / "palsctl.toml"
+    cfg_path.write_text(daemon_config(interface, channel, mode))
+    man = get_manoeuvre(man_name, **man_opts)
+    cycles = int(math.ceil(man.duration / 0.002)) + 20
+    bindir = Path(sys.executable).parent
+    daemon = [str(bindir / "palsctl"), "run", "--config", str(cfg_path), "--cycles", str(cycles),
+              "--idle-exit", "3"]
+    node = [str(bindir / "plant-sim"), "node", "--manoeuvre", man_name, "--interface", interface,
+            "--channel", channel, "--out", str(run_dir)]
+    for k, v in man_opts.items():
+        node += [f"--{k.replace('_', '-')}", str(v)]
+    if transport == "netns":
+        r = run_in_netns([daemon, node], timeout=man.duration * 20 + 120, workdir=run_dir)
+        rcs, errs = r.returncodes, r.stderr
+    else:
+        pd = subprocess.Popen(daemon, stderr=subprocess.PIPE, text=True)
+        time.sleep(1.0)
+        pn = subprocess.run(node, capture_output=True, text=True)
+        _, derr = pd.communicate(timeout=60)
+        rcs, errs = [pd.returncode, pn.returncode], [derr, pn.stderr]
+    if rcs[1] != 0:
+        raise RuntimeError(f"plant node failed ({rcs}): {errs[1][-2000:]}")
+    return json.loads((run_dir / "node.json").read_text()), errs[0]
+
+
+def run_bench(manoeuvre: str = "fishhook", mes_mph: float = 50.0, mode: str = "FF_PID",
+              transport: str | None = None, out: str | Path = "runs", progress=None) -> dict:
+    from .study import make_controller
+    transport = transport or choose_transport()
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(out) / f"bench-{manoeuvre}-{stamp}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    opts = {"mes_mph": mes_mph} if manoeuvre == "fishhook" else {}
+    man = get_manoeuvre(manoeuvre, **opts)
+    pals = load_vehicle("pals")
+    wall0 = time.perf_counter()
+    if transport == "virtual":
+        result, loop = _virtual(man, mode, pals, run_dir, progress)
+        node_meta = result.meta
+        bench_roll = result["roll"]
+        bench_summary = summarize(result)
+        result.save_npz(run_dir / "timeseries.npz")
+    else:
+        node_meta, daemon_log = _processes(manoeuvre, opts, mode, run_dir, transport)
+        loop = {"log": daemon_log.strip().splitlines()[-3:]}
+        data = np.load(run_dir / "timeseries.npz")
+        bench_roll = data["roll"]
+        bench_summary = node_meta["summary"]
+        result = None
+    bench_wall = time.perf_counter() - wall0
+    batch = {}
+    for label, config, ctl in (("passive", "passive", None), ("PALS-PID", "pals", "PID"), (mode, "pals", mode)):
+        batch[label] = simulate(load_vehicle(config), man, controller=make_controller(ctl), seed=0)
+    ref = batch[mode]
+    n = min(len(ref.t), len(bench_roll))
+    summary = {
+        "transport": transport, "manoeuvre": man.name, "mode": mode, "run_dir": str(run_dir),
+        "bench": {k: bench_summary[k] for k in ("outcome", "roll_rms_deg", "roll_peak_deg", "pitch_rms_deg",
+                                                "pitch_peak_deg", "two_wheel_lifts") if k in bench_summary},
+        "bench_vs_batch_roll_rms_ratio": float(metrics.rms(bench_roll[:n]) / metrics.rms(ref["roll"][:n])),
+        "batch": {k: {"outcome": "rollover" if r.rolled_over else "survived",
+                      "roll_rms_deg": summarize(r)["roll_rms_deg"]} for k, r in batch.items()},
+        "bus": {k: node_meta.get(k) for k in ("commands", "lockstep_misses", "command_timeouts", "crc_errors",
+                                              "counter_errors", "lost")},
+        "loop": loop, "wall_s": bench_wall,
+    }
+    if result is not None:
+        plot_run([result, batch["passive"]], run_dir / "plot.png", title=f"bench: {man.name}, {mode} over CAN")
+    else:
+        plot_run([batch["passive"], batch[mode]], run_dir / "plot_batch.png", title=f"batch: {man.name}")
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    return summary

@@ -1,0 +1,162 @@
+"""The plant as a CAN node (``plant-sim node``): the bench side of the bus.
+
+Every sensor message goes out at its DBC cycle time (quantized by the codec),
+``Rocker_Torque_Cmd`` is applied through the actuator model, ``Actuator_Status``
+and ``Actuator_Health`` report back. The node fails safe on its own side: no
+valid command for ``cmd_timeout`` -> zero torque, counted and flagged
+(CMD_TIMEOUT). Clocks:
+
+* ``lockstep``: after sending sensor set k (``Ride_Height`` last, the
+  controller's frame trigger) the node waits -- bounded -- for the command that
+  answers it before integrating step k+1; a miss is counted and the last command
+  held. With palsctl's ``clock = "frame"`` the pair is deterministic.
+* ``realtime``: the node paces itself on the wall clock and applies whatever
+  command arrived last.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import can
+import numpy as np
+
+from palsctl.bus.codec import BusCodec
+from palsctl.bus.receive import Receiver, RxLimits, Transmitter
+from palsctl.runtime.signals import inputs_to_bus
+
+from . import layout as L
+from .driver import Observation
+from .events import RolloverDetector, lift_events
+from .plant import Plant
+from .sensors import SensorModel
+from .sim import _FZ, _LIFT, LOG_CHANNELS, Result, _fill_row
+
+FAST_ORDER = ("IMU_Accel", "IMU_Rate", "IMU_Attitude", "Ride_Height")    # the trigger goes last
+TORQUE_KEYS = ("TorqueFL", "TorqueFR", "TorqueRL", "TorqueRR")
+
+
+class PlantNode:
+    def __init__(self, vehicle, manoeuvre, bus, clock: str = "lockstep", period: float = 0.002,
+                 dt: float = 1e-3, actuator_model: str = "pmsm", seed: int = 0, cmd_timeout: float = 0.02,
+                 lockstep_wait: float = 1.0, stop_on_rollover: bool = True, max_misses_in_row: int = 5):
+        if clock not in ("lockstep", "realtime"):
+            raise ValueError(f"clock: {clock!r} not one of lockstep, realtime")
+        self.vehicle, self.manoeuvre, self.bus, self.clock = vehicle, manoeuvre, bus, clock
+        self.period, self.cmd_timeout, self.lockstep_wait = period, cmd_timeout, lockstep_wait
+        self.stop_on_rollover = stop_on_rollover
+        self.max_misses_in_row = max_misses_in_row
+        self.codec = BusCodec()
+        self.plant = Plant(vehicle, dt, actuator_model, speed=manoeuvre.initial_speed)
+        self.n_sub = int(round(period / dt))
+        self.sensors = SensorModel(vehicle.sensors, period, seed)
+        self.program = manoeuvre.driver(vehicle, period)
+        self.tx = Transmitter(self.codec)
+        self.rx = Receiver(self.codec, ("Rocker_Torque_Cmd", "Controller_Status"), RxLimits(timeout_periods=10))
+        self._cmd_state = self.rx.states["Rocker_Torque_Cmd"]
+        self.every = {s.name: max(1, int(round(s.period / period))) for s in self.codec.sent_by("PLANT")}
+        self.own = {s.frame_id for s in self.codec.sent_by("PLANT")}
+        self.torque = (0.0, 0.0, 0.0, 0.0)
+        self.last_valid_cmd_t = None
+        self.lockstep_misses = 0
+        self.timeouts = 0
+        self.timed_out = False
+        self.listeners = []          # e.g. a can.Logger for the bench's candump log
+
+    def _send(self, name, values):
+        spec = self.codec.spec(name)
+        msg = can.Message(arbitration_id=spec.frame_id, data=self.tx.payload(name, values), is_extended_id=False)
+        self.bus.send(msg)
+        for lst in self.listeners:
+            lst.on_message_received(msg)
+
+    def _poll(self, t, timeout) -> bool:
+        """Read frames until a new valid torque command arrives (True) or the
+        timeout passes (False)."""
+        before = self._cmd_state.accepted
+        end = time.monotonic() + timeout
+        while True:
+            remaining = end - time.monotonic()
+            msg = self.bus.recv(timeout=max(0.0, remaining))
+            if msg is None:
+                return self._cmd_state.accepted > before
+            if msg.arbitration_id in self.own:
+                continue
+            for lst in self.listeners:
+                lst.on_message_received(msg)
+            self.rx.on_frame(msg.arbitration_id, msg.data, t)
+            if self._cmd_state.accepted > before and self.clock == "lockstep":
+                return True
+            if remaining <= 0:
+                return self._cmd_state.accepted > before
+
+    def run(self, progress=None) -> Result:
+        man = self.manoeuvre
+        n = int(math.ceil(man.duration / self.period)) + 1
+        data = np.zeros((n, len(LOG_CHANNELS)))
+        plant, x, aux = self.plant, self.plant.x, self.plant.aux
+        rollover = RolloverDetector(self.vehicle)
+        rolled, t_roll, k_end = False, None, n
+        wall0 = time.perf_counter()
+        deadline = time.monotonic()
+        misses_in_row = 0
+        for k in range(n):
+            t = k * self.period
+            cmd = self.program.command(t, Observation(x[L.VX], x[L.R], x[L.DPHI], aux[L.O_AY]))
+            meas = self.sensors.sample(plant, cmd.steer, cmd.throttle, cmd.brake)
+            values = inputs_to_bus(meas)
+            temps = plant.act[:, L.A_TEMP]
+            faults = [(1 if temps[i] > self.vehicle.actuator.derate_start_temperature else 0)
+                      | (8 if self.timed_out else 0) for i in range(4)]
+            values["Actuator_Health"] = {**{f"Fault{c}": faults[i] for i, c in enumerate(("FL", "FR", "RL", "RR"))},
+                                         **{f"WindingTemp{c}": float(temps[i])
+                                            for i, c in enumerate(("FL", "FR", "RL", "RR"))}}
+            for name in ("Steering", "Driver_Pedals", "Actuator_Status", "Actuator_Health") + FAST_ORDER:
+                if k % self.every[name] == 0:
+                    self._send(name, values[name])
+            if self.clock == "lockstep":
+                if self._poll(t, self.lockstep_wait):
+                    misses_in_row = 0
+                else:
+                    self.lockstep_misses += 1
+                    misses_in_row += 1
+                    if misses_in_row >= self.max_misses_in_row:
+                        raise RuntimeError(f"no torque command for {misses_in_row} steps in a row at t = {t:.3f} s: "
+                                           "is the controller running on this bus?")
+            else:
+                deadline += self.period
+                self._poll(t, max(0.0, deadline - time.monotonic()))
+            vals = self.rx.values("Rocker_Torque_Cmd")
+            st = self._cmd_state
+            if vals is not None and st.last_valid_t is not None and t - st.last_valid_t <= self.cmd_timeout:
+                self.torque = tuple(float(vals[key]) for key in TORQUE_KEYS)
+                self.timed_out = False
+            else:
+                if not self.timed_out and any(self.torque):
+                    self.timeouts += 1
+                self.timed_out = True
+                self.torque = (0.0, 0.0, 0.0, 0.0)
+            plant.set_inputs(cmd.steer, cmd.throttle, cmd.brake, self.torque)
+            _fill_row(data[k], t, x, aux, plant.act, plant.p, plant.u, plant.t_cmd)
+            lifted = (aux[L.O_FZ] <= 0 and aux[L.O_FZ + 2] <= 0) or (aux[L.O_FZ + 1] <= 0 and aux[L.O_FZ + 3] <= 0)
+            if rollover.check(x[L.PHI], x[L.DPHI], lifted):
+                rolled, t_roll = True, t
+                if self.stop_on_rollover:
+                    k_end = k + 1
+                    break
+            if k == n - 1:
+                break
+            plant.step(self.n_sub)
+            if progress is not None and k % 250 == 0:
+                progress(k / n)
+        data = data[:k_end]
+        events = lift_events(data[:, 0], data[:, _FZ:_FZ + 4], data[:, _LIFT:_LIFT + 4])
+        health = self.rx.health(data[-1, 0])
+        return Result(self.vehicle, man, "palsctl over CAN", data, events, rolled, t_roll,
+                      time.perf_counter() - wall0,
+                      meta={"clock": self.clock, "lockstep_misses": self.lockstep_misses,
+                            "command_timeouts": self.timeouts, "crc_errors": health.crc_errors,
+                            "counter_errors": health.counter_errors,
+                            "lost": sum(m.lost for m in health.messages.values()),
+                            "commands": self._cmd_state.accepted})

@@ -1,0 +1,38 @@
+"""End to end: the real daemon and the plant node over CAN, in lockstep."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from palsctl.bus.netns import netns_available
+from plant_sim.bench import run_bench
+
+
+def check(summary):
+    assert summary["bus"]["lockstep_misses"] == 0
+    assert summary["bus"]["crc_errors"] == summary["bus"]["counter_errors"] == summary["bus"]["lost"] == 0
+    assert summary["bench"]["outcome"] == summary["batch"]["FF_PID"]["outcome"]
+    assert summary["bench_vs_batch_roll_rms_ratio"] == pytest.approx(1.0, abs=0.05)
+    run = Path(summary["run_dir"])
+    for name in ("timeseries.npz", "bus.log", "summary.json"):
+        assert (run / name).exists(), name
+    cantools = Path(sys.executable).with_name("cantools")
+    head = "".join((run / "bus.log").open().readlines()[:50])
+    out = subprocess.run([str(cantools), "decode", str(Path(__file__).resolve().parent.parent / "dbc" / "pals.dbc")],
+                         input=head, capture_output=True, text=True, timeout=60)
+    assert "Rocker_Torque_Cmd(" in out.stdout and "IMU_Accel(" in out.stdout
+
+
+def test_fishhook_50mph_ff_pid_on_the_virtual_bus(tmp_path):
+    check(run_bench("fishhook", 50.0, "FF_PID", "virtual", tmp_path))
+
+
+@pytest.mark.skipif(not netns_available(), reason="cannot create a network namespace (unshare -n needs root)")
+def test_fishhook_50mph_ff_pid_across_processes_on_udp_multicast(tmp_path):
+    s = run_bench("fishhook", 50.0, "FF_PID", "netns", tmp_path)
+    check(s)
+    v = run_bench("fishhook", 50.0, "FF_PID", "virtual", tmp_path / "v")
+    # same outcome; the figures agree to 1e-5 (only the INIT window can differ with start-up order)
+    assert s["bench"]["roll_rms_deg"] == pytest.approx(v["bench"]["roll_rms_deg"], rel=1e-3)
