@@ -3,6 +3,7 @@
   palsctl run [--config /etc/palsctl/palsctl.toml]    run the controller (systemd: Type=notify)
   palsctl check-config FILE                           validate a configuration (exit 2 if invalid)
   palsctl status [--config FILE | --connect EP]       query a running daemon over zenoh
+  palsctl record [--connect EP] [--out DIR]           zenoh telemetry -> MCAP; --check FILE summarises
   palsctl busload [--bitrate 500000]                  bus load of dbc/pals.dbc
 
 Without --config every default applies: virtual bus 'pals', 500 Hz, PALS-PID,
@@ -75,6 +76,26 @@ def cmd_status(args) -> int:
     return 0
 
 
+def cmd_record(args) -> int:
+    import json
+    import logging
+    from pathlib import Path
+
+    from . import config as cfgmod
+    from .telemetry import recorder
+
+    if args.check:
+        print(json.dumps(recorder.check(args.check), indent=2))
+        return 0
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    cfg = cfgmod.load(args.config)
+    rec = recorder.Recorder(cfg.telemetry, cfg.vehicle_id, Path(args.out), rotate_bytes=int(args.rotate_mb * 2**20),
+                            rotate_seconds=args.rotate_s, connect=[args.connect] if args.connect else None)
+    recorder.run(rec, args.seconds)
+    print(json.dumps({"files": [str(f) for f in rec.files], "messages": rec.received}))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="palsctl", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -93,6 +114,15 @@ def build_parser() -> argparse.ArgumentParser:
     stp.add_argument("--connect", help="zenoh endpoint, e.g. tcp/127.0.0.1:7447")
     stp.add_argument("--timeout", type=float, default=2.0)
     stp.set_defaults(func=cmd_status)
+    rc = sub.add_parser("record", help="record the daemon's zenoh telemetry to MCAP (Foxglove-compatible)")
+    rc.add_argument("--config", "-c", help="the daemon's configuration (vehicle id, zenoh endpoints)")
+    rc.add_argument("--connect", help="zenoh endpoint of the daemon, e.g. tcp/127.0.0.1:7447")
+    rc.add_argument("--out", default="recordings")
+    rc.add_argument("--seconds", type=float, help="stop after this long (default: until SIGTERM)")
+    rc.add_argument("--rotate-mb", type=float, default=256.0)
+    rc.add_argument("--rotate-s", type=float, default=3600.0)
+    rc.add_argument("--check", metavar="FILE", help="summarise a recording: topics, counts, gaps")
+    rc.set_defaults(func=cmd_record)
     bl = sub.add_parser("busload", help="bus load of dbc/pals.dbc at its cycle times (worst-case stuffing)")
     bl.add_argument("--bitrate", type=int, help="bit/s (default: 1 Mbit/s and 500 kbit/s)")
     bl.add_argument("--dbc", help="DBC file (default: the packaged dbc/pals.dbc)")

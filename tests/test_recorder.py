@@ -1,0 +1,75 @@
+"""palsctl record: zenoh -> MCAP; schemas travel with the channels; a SIGKILLed
+recorder leaves a readable file."""
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jsonschema
+from mcap.reader import make_reader
+
+PALSCTL = str(Path(sys.executable).with_name("palsctl"))
+
+
+def _port():
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def _daemon(tmp_path, port):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[bus]\nchannel = "rec"\n[telemetry]\nlisten = ["tcp/127.0.0.1:{port}"]\nrate_hz = 200\n')
+    return subprocess.Popen([PALSCTL, "run", "--config", str(cfg)], stderr=subprocess.DEVNULL)
+
+
+def test_record_validates_and_checks(tmp_path):
+    port = _port()
+    d = _daemon(tmp_path, port)
+    try:
+        time.sleep(2.0)
+        out = subprocess.run([PALSCTL, "record", "--connect", f"tcp/127.0.0.1:{port}", "--out", str(tmp_path / "rec"),
+                              "--seconds", "3"], capture_output=True, text=True, timeout=60)
+    finally:
+        d.send_signal(signal.SIGTERM)
+        d.wait(timeout=15)
+    assert out.returncode == 0, out.stderr
+    info = json.loads(out.stdout.strip().splitlines()[-1])
+    assert info["messages"] > 100
+    path = info["files"][0]
+    n = 0
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        for schema, channel, message in reader.iter_messages():
+            jsonschema.validate(json.loads(message.data), json.loads(schema.data))
+            n += 1
+    assert n == info["messages"]
+    summary = json.loads(subprocess.run([PALSCTL, "record", "--check", path], capture_output=True, text=True).stdout)
+    assert summary["pals/pals-suv/telemetry/loop"]["count"] > 100
+    assert summary["pals/pals-suv/telemetry/loop"]["max_gap_s"] < 1.0
+
+
+def test_sigkilled_recorder_leaves_a_readable_file(tmp_path):
+    port = _port()
+    d = _daemon(tmp_path, port)
+    try:
+        time.sleep(2.0)
+        rec = subprocess.Popen([PALSCTL, "record", "--connect", f"tcp/127.0.0.1:{port}", "--out",
+                                str(tmp_path / "rec")], stderr=subprocess.DEVNULL)
+        time.sleep(4.0)
+        rec.send_signal(signal.SIGKILL)
+        rec.wait(timeout=10)
+    finally:
+        d.send_signal(signal.SIGTERM)
+        d.wait(timeout=15)
+    from palsctl.telemetry.recorder import read_messages
+    path = next((tmp_path / "rec").glob("*.mcap"))
+    msgs = list(read_messages(path))      # no summary section, maybe a cut last record: scanned up to it
+    assert len(msgs) > 200, "all but the last chunk survive"
+    assert all(t.startswith("pals/pals-suv/") for t, *_ in msgs)
