@@ -4,6 +4,7 @@
   palsctl check-config FILE                           validate a configuration (exit 2 if invalid)
   palsctl status [--config FILE | --connect EP]       query a running daemon over zenoh
   palsctl record [--connect EP] [--out DIR]           zenoh telemetry -> MCAP; --check FILE summarises
+  palsctl monitor [--connect EP]                      live terminal dashboard
   palsctl busload [--bitrate 500000]                  bus load of dbc/pals.dbc
 
 Without --config every default applies: virtual bus 'pals', 500 Hz, PALS-PID,
@@ -96,6 +97,16 @@ def cmd_record(args) -> int:
     return 0
 
 
+def cmd_monitor(args) -> int:
+    from . import config as cfgmod
+    from .telemetry.monitor import run
+
+    cfg = cfgmod.load(args.config)
+    endpoints = [args.connect] if args.connect else list(cfg.telemetry.connect or cfg.telemetry.listen)
+    state = run(cfg.vehicle_id, endpoints, seconds=args.seconds, once=args.once)
+    return 0 if state.latest else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="palsctl", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -123,6 +134,12 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--rotate-s", type=float, default=3600.0)
     rc.add_argument("--check", metavar="FILE", help="summarise a recording: topics, counts, gaps")
     rc.set_defaults(func=cmd_record)
+    mo = sub.add_parser("monitor", help="live terminal dashboard of a running daemon (zenoh)")
+    mo.add_argument("--config", "-c")
+    mo.add_argument("--connect", help="zenoh endpoint, e.g. tcp/127.0.0.1:7447")
+    mo.add_argument("--seconds", type=float, help="run this long (default: until Ctrl-C)")
+    mo.add_argument("--once", action="store_true", help="collect for --seconds (default 1) and print one snapshot")
+    mo.set_defaults(func=cmd_monitor)
     bl = sub.add_parser("busload", help="bus load of dbc/pals.dbc at its cycle times (worst-case stuffing)")
     bl.add_argument("--bitrate", type=int, help="bit/s (default: 1 Mbit/s and 500 kbit/s)")
     bl.add_argument("--dbc", help="DBC file (default: the packaged dbc/pals.dbc)")

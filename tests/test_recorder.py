@@ -73,3 +73,17 @@ def test_sigkilled_recorder_leaves_a_readable_file(tmp_path):
     msgs = list(read_messages(path))      # no summary section, maybe a cut last record: scanned up to it
     assert len(msgs) > 200, "all but the last chunk survive"
     assert all(t.startswith("pals/pals-suv/") for t, *_ in msgs)
+
+
+def test_monitor_snapshot(tmp_path):
+    port = _port()
+    d = _daemon(tmp_path, port)
+    try:
+        time.sleep(2.0)
+        out = subprocess.run([PALSCTL, "monitor", "--connect", f"tcp/127.0.0.1:{port}", "--once", "--seconds", "2"],
+                             capture_output=True, text=True, timeout=60)
+    finally:
+        d.send_signal(signal.SIGTERM)
+        d.wait(timeout=15)
+    assert out.returncode == 0, out.stderr
+    assert "palsctl monitor" in out.stdout and "state INIT" in out.stdout and "rocker torque" in out.stdout

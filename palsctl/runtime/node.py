@@ -68,6 +68,7 @@ class ControlNode:
         self._own_ids = {s.frame_id for s in codec.sent_by("PALSCTL")}   # echoes on udp_multicast
         self._next_status = 0.0
         self._next_tel = 0.0
+        self._next_status_tel = 0.0
         self._tel_period = 1.0 / config.telemetry.rate_hz
         self._last_req_accepted = 0
         self._mode = "OFF"
@@ -174,10 +175,10 @@ class ControlNode:
             sink.offer("events", {"t_ns": int(e.t * 1e9), "level": e.level, "message": e.message,
                                   "name": "palsctl"})
         key = (d.state, d.mode, d.faults)
-        if key != self._last_status_key or t >= self._next_tel:
-            if key != self._last_status_key:
-                self._last_status_key = key
-                sink.offer("status", self.status(t))
+        if key != self._last_status_key or t >= self._next_status_tel:      # on change and at 1 Hz
+            self._last_status_key = key
+            self._next_status_tel = t + 1.0
+            sink.offer("status", self.status(t))
         if t < self._next_tel:
             return
         self._next_tel = t + self._tel_period
