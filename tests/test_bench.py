@@ -36,3 +36,20 @@ def test_fishhook_50mph_ff_pid_across_processes_on_udp_multicast(tmp_path):
     v = run_bench("fishhook", 50.0, "FF_PID", "virtual", tmp_path / "v")
     # same outcome; the figures agree to 1e-5 (only the INIT window can differ with start-up order)
     assert s["bench"]["roll_rms_deg"] == pytest.approx(v["bench"]["roll_rms_deg"], rel=1e-3)
+
+
+@pytest.mark.skipif(not netns_available(), reason="cannot create a network namespace (unshare -n needs root)")
+def test_sigkilled_daemon_fails_safe_and_recovers(tmp_path):
+    """The plant zeroes torque when palsctl dies (SIGKILL), counts it, and a
+    restarted daemon returns to ACTIVE with torque; nothing hangs."""
+    import json
+    from palsctl.bus.netns import run_in_netns
+    probe = Path(__file__).with_name("kill_probe.py")
+    r = run_in_netns([[sys.executable, str(probe), str(tmp_path)]], timeout=120, workdir=tmp_path)
+    assert r.returncodes == [0], r.stderr
+    v = json.loads(r.stdout[0].strip().splitlines()[-1])
+    assert v["torque_before"] > 5.0
+    assert v["zero_after_kill_s"] is not None and v["zero_after_kill_s"] < 0.5   # 20 ms timeout + scheduling
+    assert v["timeouts"] >= 1
+    assert v["active_after_restart"] and v["torque_after_restart"] > 5.0
+    assert v["daemon_b_exit"] == 0
