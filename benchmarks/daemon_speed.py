@@ -73,8 +73,15 @@ def compute(n: int = 20000) -> None:
 def latency(seconds: float, fifo: bool) -> None:
     cfg = parse({"bus": {"channel": "bench-l"}, "telemetry": {"enabled": False},
                  "loop": {"realtime": fifo, "priority": 80}})
-    lat = []
-    d = Daemon(cfg, controller_hook=lambda dm, now: lat.append(dm.node.wake_latency_ns))
+    n = int(seconds * 500)
+    lat = np.zeros(n + 10, dtype=np.int64)          # preallocated: the probe itself must not grow the RSS
+
+    def hook(dm, now):
+        k = dm.node.cycles - 1
+        if k < len(lat):
+            lat[k] = dm.node.wake_latency_ns
+
+    d = Daemon(cfg, controller_hook=hook)
     cyc = None
     if shutil.which("cyclictest"):
         args = ["cyclictest", "-q", "-m", "-i", "2000", "-l", str(int(seconds * 500)), "-h", "20000"]
@@ -84,7 +91,7 @@ def latency(seconds: float, fifo: bool) -> None:
     start_rss = rss_mb()
     d.run(max_cycles=int(seconds * 500))
     end_rss = rss_mb()
-    us = np.array(lat[500:]) / 1000
+    us = lat[500:d.node.cycles] / 1000
     print(f"palsctl loop wake latency ({'SCHED_FIFO 80' if fifo else 'SCHED_OTHER'}), {len(us)} cycles: "
           f"p50 {np.median(us):.0f} us, p99 {np.percentile(us, 99):.0f} us, max {us.max():.0f} us; "
           f"overruns {d.node.overruns}")

@@ -82,7 +82,7 @@ class ControlNode:
         self.wake_latency_ns = 0
         self._overrun_times: deque = deque()
         self._last_status_key = None
-        self.events: list = []
+        self.events: deque = deque(maxlen=1000)      # the latest events (bounded: a daemon runs for months)
 
     # --- I/O edges ------------------------------------------------------------------
     def drain(self, t: float, trigger_id: int | None = None) -> bool:
