@@ -153,6 +153,17 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_plot(args) -> int:
+    from .plotcmd import plot
+
+    try:
+        print(f"wrote {plot(args.run)}")
+    except FileNotFoundError as exc:
+        print(f"plant-sim: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def cmd_list(args) -> int:
     from .manoeuvres import MANOEUVRES
     from .params import configuration_names, payload_names
@@ -205,6 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("--transport", choices=("vcan", "netns", "virtual"), help="default: the best available")
     bn.add_argument("--out", default="runs")
     bn.set_defaults(func=cmd_bench)
+    pl = sub.add_parser("plot", help="plot a run folder, a timeseries.npz or an MCAP recording")
+    pl.add_argument("run")
+    pl.set_defaults(func=cmd_plot)
     ls = sub.add_parser("list", help="list manoeuvres, configurations and payloads")
     ls.set_defaults(func=cmd_list)
     return p

@@ -87,3 +87,14 @@ def test_monitor_snapshot(tmp_path):
         d.wait(timeout=15)
     assert out.returncode == 0, out.stderr
     assert "palsctl monitor" in out.stdout and "state INIT" in out.stdout and "rocker torque" in out.stdout
+
+
+def test_plot_a_run_and_a_recording(tmp_path):
+    from plant_sim.plotcmd import plot
+    from plant_sim.manoeuvres import StepSteer
+    from plant_sim.params import load_vehicle
+    from plant_sim.sim import simulate
+    r = simulate(load_vehicle("passive"), StepSteer())
+    r.save_npz(tmp_path / "timeseries.npz")
+    png = plot(tmp_path)
+    assert png.exists() and png.stat().st_size > 10000
