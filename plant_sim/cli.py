@@ -114,10 +114,21 @@ def cmd_node(args) -> int:
     while __import__("time").monotonic() - time_start < args.start_delay:
         bus.recv(timeout=0.05)
     node = PlantNode(load_vehicle(args.config, args.payload), man, bus, clock=args.clock)
+    session = None
+    if args.zenoh_connect:
+        import zenoh
+
+        from palsctl.telemetry.monitor import open_session
+        from palsctl.telemetry.zenoh_io import dumps
+        session = open_session([args.zenoh_connect])
+        node.publish = lambda key, payload: session.put(f"pals/{args.vehicle_id}/{key}", dumps(payload),
+                                                        congestion_control=zenoh.CongestionControl.DROP)
     with can.Logger(str(out / "bus.log")) as logger:
         node.listeners.append(logger)
         result = node.run()
     bus.shutdown()
+    if session is not None:
+        session.close()
     result.save_npz(out / "timeseries.npz")
     meta = dict(result.meta, summary=summarize(result))
     (out / "node.json").write_text(json.dumps(meta, indent=2, default=str))
@@ -208,6 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
     nd.add_argument("--clock", default="lockstep", help="lockstep or realtime")
     nd.add_argument("--start-delay", type=float, default=2.0, help="wait for the controller [s]")
     nd.add_argument("--out", default="runs/node")
+    nd.add_argument("--zenoh-connect", help="publish ground truth on pals/<vid>/plant/** to this endpoint")
+    nd.add_argument("--vehicle-id", default="pals-suv")
     nd.set_defaults(func=cmd_node)
     bn = sub.add_parser("bench", help="palsctl + plant node over CAN in lockstep, with batch runs beside it")
     bn.add_argument("--manoeuvre", "-m", default="fishhook")

@@ -63,6 +63,8 @@ class PlantNode:
         self.timeouts = 0
         self.timed_out = False
         self.listeners = []          # e.g. a can.Logger for the bench's candump log
+        self.publish = None          # publish(key_suffix, dict): ground truth on pals/<vid>/plant/**
+        self.truth_every = max(1, int(round(0.02 / period)))     # 50 Hz
 
     def _send(self, name, values):
         spec = self.codec.spec(name)
@@ -139,6 +141,12 @@ class PlantNode:
                 self.torque = (0.0, 0.0, 0.0, 0.0)
             plant.set_inputs(cmd.steer, cmd.throttle, cmd.brake, self.torque)
             _fill_row(data[k], t, x, aux, plant.act, plant.p, plant.u, plant.t_cmd)
+            if self.publish is not None and k % self.truth_every == 0:
+                self.publish("plant/truth", {
+                    "t_ns": int(t * 1e9), "roll": x[L.PHI], "pitch": x[L.THETA], "ax": aux[L.O_AX],
+                    "ay": aux[L.O_AY], "vx": x[L.VX], "yaw_rate": x[L.R],
+                    "fz": [float(aux[L.O_FZ + i]) for i in range(4)], "torque_applied": list(self.torque),
+                    "steer": cmd.steer})
             lifted = (aux[L.O_FZ] <= 0 and aux[L.O_FZ + 2] <= 0) or (aux[L.O_FZ + 1] <= 0 and aux[L.O_FZ + 3] <= 0)
             if rollover.check(x[L.PHI], x[L.DPHI], lifted):
                 rolled, t_roll = True, t
@@ -153,6 +161,12 @@ class PlantNode:
         data = data[:k_end]
         events = lift_events(data[:, 0], data[:, _FZ:_FZ + 4], data[:, _LIFT:_LIFT + 4])
         health = self.rx.health(data[-1, 0])
+        if self.publish is not None:
+            self.publish("plant/summary", {
+                "t_ns": int(data[-1, 0] * 1e9), "manoeuvre": man.name, "rolled_over": rolled,
+                "roll_rms_deg": float(np.sqrt(np.mean(data[:, 7] ** 2)) * 180 / math.pi),
+                "two_wheel_lifts": [[e.side, e.start, e.end] for e in events if e.kind == "two-wheel-lift"],
+                "lockstep_misses": self.lockstep_misses, "command_timeouts": self.timeouts})
         return Result(self.vehicle, man, "palsctl over CAN", data, events, rolled, t_roll,
                       time.perf_counter() - wall0,
                       meta={"clock": self.clock, "lockstep_misses": self.lockstep_misses,

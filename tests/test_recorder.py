@@ -53,6 +53,8 @@ def test_record_validates_and_checks(tmp_path):
     summary = json.loads(subprocess.run([PALSCTL, "record", "--check", path], capture_output=True, text=True).stdout)
     assert summary["pals/pals-suv/telemetry/loop"]["count"] > 100
     assert summary["pals/pals-suv/telemetry/loop"]["max_gap_s"] < 1.0
+    from plant_sim.plotcmd import plot
+    assert plot(path).exists()
 
 
 def test_sigkilled_recorder_leaves_a_readable_file(tmp_path):

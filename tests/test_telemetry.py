@@ -47,7 +47,7 @@ def test_every_payload_validates_against_its_schema():
     a.shutdown()
     b.shutdown()
     keys = {k for k, _ in sink.all}
-    assert keys == set(SCHEMAS)
+    assert keys == set(SCHEMAS) - {"plant/truth", "plant/summary"}      # those come from the plant node
     for n, (key, payload) in enumerate(sink.all):
         jsonschema.validate(json.loads(json.dumps(_finite(dict(payload, seq=n)))), SCHEMAS[key])
 

@@ -32,6 +32,13 @@ SCHEMAS = {
         "faults": {"type": "array", "items": {"type": "string"}}, "scale": NUM,
         "overruns": {"type": "integer"}, "cycles": {"type": "integer"}},
         ["state", "mode", "faults"]),
+    "plant/truth": _obj("pals.PlantTruth", {
+        **{k: NUM for k in ("roll", "pitch", "ax", "ay", "vx", "yaw_rate", "steer")},
+        "fz": ARR4, "torque_applied": ARR4}, ["roll", "pitch", "ay", "fz"]),
+    "plant/summary": {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": "pals.PlantSummary",
+                      "type": "object", "required": ["t_ns", "manoeuvre", "rolled_over"],
+                      "properties": {"t_ns": {"type": "integer"}, "manoeuvre": {"type": "string"},
+                                     "rolled_over": {"type": "boolean"}, "roll_rms_deg": NUM}},
     "events": _obj("foxglove.Log-like", {
         "level": {"enum": ["info", "warning", "error"]}, "message": {"type": "string"},
         "name": {"type": "string"}}, ["level", "message", "name"]),
