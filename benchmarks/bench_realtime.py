@@ -1,0 +1,115 @@
+"""Realtime bench figures (issue 6). Prints figures; asserts nothing.
+
+  .venv/bin/python benchmarks/bench_realtime.py [--seconds 60]
+
+Inside a private network namespace (udp_multicast): the plant node on the wall
+clock at 500 Hz and `palsctl run` (timer clock, 500 Hz), with `cyclictest` on
+the same period at the same time. Reports the plant's late ticks, the daemon's
+overruns, and the command latency -- from the plant sending a sensor set to
+receiving the first torque command after it -- p50/p99/max.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PROBE = r'''
+import json, signal, subprocess, sys, time, numpy as np
+from pathlib import Path
+from palsctl.bus.transport import BusConfig, make_bus
+from plant_sim.manoeuvres import SlowRampSteer
+from plant_sim.node import PlantNode
+from plant_sim.params import load_vehicle
+seconds = float(sys.argv[1]); tmp = Path(sys.argv[2])
+cfg = tmp / "c.toml"
+cfg.write_text('[bus]\ninterface = "udp_multicast"\nchannel = "239.74.163.2"\n[telemetry]\nenabled = false\n'
+               '[safety]\noverrun_limit_per_s = 100000\n')
+palsctl = str(Path(sys.executable).with_name("palsctl"))
+d = subprocess.Popen([palsctl, "run", "--config", str(cfg)], stderr=subprocess.PIPE, text=True)
+cyc = None
+if len(sys.argv) > 3:
+    cyc = subprocess.Popen(["cyclictest", "-q", "-m", "-i", "2000", "-l", str(int(seconds * 500)), "-h", "20000"],
+                           stdout=subprocess.PIPE, text=True)
+time.sleep(2.0)
+bus = make_bus(BusConfig("udp_multicast", "239.74.163.2"))
+node = PlantNode(load_vehicle("pals"), SlowRampSteer(angle=0.6, ramp_time=seconds, t_start=0.5), bus,
+                 clock="realtime")
+sent, lat, late = [None], [], [0]
+orig_send, orig_poll = node._send, node._poll
+def send(name, values):
+    orig_send(name, values)
+    if name == "Ride_Height":
+        sent[0] = time.monotonic()
+def poll(t, timeout):
+    start = time.monotonic()
+    if timeout <= 0:
+        late[0] += 1
+    before = node._cmd_state.accepted
+    r = orig_poll(t, timeout)
+    return r
+node._send = send
+orig_on_frame = node.rx.on_frame
+def on_frame(fid, data, t):
+    res = orig_on_frame(fid, data, t)
+    if fid == 0x120 and sent[0] is not None:
+        lat.append(time.monotonic() - sent[0]); sent[0] = None
+    return res
+node.rx.on_frame = on_frame
+node._poll = poll
+node.run()
+bus.shutdown()
+d.send_signal(signal.SIGTERM); _, err = d.communicate(timeout=20)
+over = re.search(r"(\d+) overruns", err)
+out = {"latency_us": [float(x) for x in np.percentile(np.array(lat) * 1e6, [50, 99, 100])],
+       "commands": len(lat), "plant_late_ticks": late[0], "daemon_overruns": int(over.group(1)) if over else None}
+if cyc is not None:
+    txt, _ = cyc.communicate(timeout=seconds + 60)
+    hist = {}
+    for line in txt.splitlines():
+        m = re.match(r"^(\d+)\s+(\d+)$", line.strip())
+        if m:
+            hist[int(m.group(1))] = int(m.group(2))
+    vals = np.repeat(np.array(list(hist.keys())), np.array(list(hist.values())))
+    out["cyclictest_us"] = [float(x) for x in np.percentile(vals, [50, 99])] if len(vals) else None
+print(json.dumps(out))
+'''
+
+
+def main() -> None:
+    import re as _re  # noqa: F401
+    from palsctl.bus.netns import netns_available, run_in_netns
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seconds", type=float, default=60.0)
+    args = ap.parse_args()
+    if not netns_available():
+        print("needs a private network namespace (root)")
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        probe = Path(tmp) / "probe.py"
+        probe.write_text("import re\n" + PROBE)
+        argv = [sys.executable, str(probe), str(args.seconds), tmp] + (["cyc"] if shutil.which("cyclictest") else [])
+        r = run_in_netns([argv], timeout=args.seconds * 3 + 120, workdir=tmp)
+    if r.returncodes != [0]:
+        print("failed:", r.stderr[0][-2000:])
+        return
+    v = json.loads(r.stdout[0].strip().splitlines()[-1])
+    p50, p99, mx = v["latency_us"]
+    print(f"realtime 500 Hz, {args.seconds:.0f} s over udp_multicast: command latency p50 {p50:.0f} us, "
+          f"p99 {p99:.0f} us, max {mx:.0f} us ({v['commands']} commands)")
+    print(f"plant late ticks {v['plant_late_ticks']}, daemon overruns {v['daemon_overruns']}")
+    if v.get("cyclictest_us"):
+        print(f"cyclictest at the same time, same period: p50 {v['cyclictest_us'][0]:.0f} us, "
+              f"p99 {v['cyclictest_us'][1]:.0f} us")
+
+
+if __name__ == "__main__":
+    main()
