@@ -45,11 +45,21 @@ def choose_transport() -> str:
     return "virtual"
 
 
-def daemon_config(interface: str, channel: str, mode: str) -> str:
+def free_port() -> int:
+    import socket
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def daemon_config(interface: str, channel: str, mode: str, port: int) -> str:
     return (f'[bus]\ninterface = "{interface}"\nchannel = "{channel}"\n'
             f'[loop]\nclock = "frame"\nfreeze_gc = false\n'
             f'[control]\nmode = "{mode}"\n[limits]\ntorque_nm = [273.0, 273.0, 273.0, 273.0]\n'
-            f'[safety]\nrecovery_cycles = 25\noverrun_limit_per_s = 100000\n[telemetry]\nenabled = false\n')
+            f'[safety]\nrecovery_cycles = 25\noverrun_limit_per_s = 100000\n'
+            f'[telemetry]\nlisten = ["tcp/127.0.0.1:{port}"]\nrate_hz = 100\nqueue_size = 4096\n')
 
 
 def _virtual(man, mode, vehicle, run_dir, progress):
@@ -57,21 +67,30 @@ def _virtual(man, mode, vehicle, run_dir, progress):
     from palsctl.runtime.daemon import Daemon
 
     from .node import PlantNode
+    from palsctl.telemetry.recorder import Recorder
     cfg_path = run_dir / "palsctl.toml"
-    cfg_path.write_text(daemon_config("virtual", "bench", mode))
+    port = free_port()
+    cfg_path.write_text(daemon_config("virtual", "bench", mode, port))
+    cfg = load(cfg_path)
     ctl_bus, plant_bus = can.Bus(interface="virtual", channel="bench"), can.Bus(interface="virtual", channel="bench")
-    daemon = Daemon(load(cfg_path), bus=ctl_bus)
+    daemon = Daemon(cfg, bus=ctl_bus)
+    recorder = Recorder(cfg.telemetry, cfg.vehicle_id, run_dir, connect=[f"tcp/127.0.0.1:{port}"])
     th = threading.Thread(target=daemon.run, name="palsctl", daemon=True)
     th.start()
+    time.sleep(0.5)                       # the recorder's subscription reaches the daemon
     node = PlantNode(vehicle, man, plant_bus)
     with can.Logger(str(run_dir / "bus.log")) as logger:
         node.listeners.append(logger)
         result = node.run(progress)
+    time.sleep(0.3)
     daemon.request_stop()
     th.join(timeout=10)
+    recorder.close()
     plant_bus.shutdown()
     ctl_bus.shutdown()
     loop = {"cycles": daemon.node.cycles, "overruns": daemon.node.overruns,
+            "telemetry_offered": daemon.sink.offered, "telemetry_dropped": daemon.sink.dropped,
+            "recorded_messages": recorder.received, "recording": [str(f) for f in recorder.files],
             "events": [e.message for e in daemon.node.events]}
     return result, loop
 
@@ -80,7 +99,8 @@ def _processes(man_name, man_opts, mode, run_dir, transport):
     from palsctl.bus.netns import run_in_netns
     interface, channel = ("socketcan", "vcan0") if transport == "vcan" else ("udp_multicast", UDP_GROUP)
     cfg_path = run_dir / "palsctl.toml"
-    cfg_path.write_text(daemon_config(interface, channel, mode))
+    port = free_port()
+    cfg_path.write_text(daemon_config(interface, channel, mode, port))
     man = get_manoeuvre(man_name, **man_opts)
     cycles = int(math.ceil(man.duration / 0.002)) + 20
     bindir = Path(sys.executable).parent
@@ -90,14 +110,20 @@ def _processes(man_name, man_opts, mode, run_dir, transport):
             "--channel", channel, "--out", str(run_dir)]
     for k, v in man_opts.items():
         node += [f"--{k.replace('_', '-')}", str(v)]
+    node += ["--zenoh-connect", f"tcp/127.0.0.1:{port}"]
+    record = [str(bindir / "palsctl"), "record", "--connect", f"tcp/127.0.0.1:{port}", "--out", str(run_dir),
+              "--seconds", str(man.duration + 8.0)]
     if transport == "netns":
-        r = run_in_netns([daemon, node], timeout=man.duration * 20 + 120, workdir=run_dir)
+        r = run_in_netns([daemon, node, record], timeout=man.duration * 20 + 120, workdir=run_dir)
         rcs, errs = r.returncodes, r.stderr
     else:
         pd = subprocess.Popen(daemon, stderr=subprocess.PIPE, text=True)
         time.sleep(1.0)
+        pr = subprocess.Popen(record, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         pn = subprocess.run(node, capture_output=True, text=True)
         _, derr = pd.communicate(timeout=60)
+        pr.send_signal(__import__("signal").SIGTERM)
+        pr.communicate(timeout=30)
         rcs, errs = [pd.returncode, pn.returncode], [derr, pn.stderr]
     if rcs[1] != 0:
         raise RuntimeError(f"plant node failed ({rcs}): {errs[1][-2000:]}")
@@ -123,7 +149,8 @@ def run_bench(manoeuvre: str = "fishhook", mes_mph: float = 50.0, mode: str = "F
         result.save_npz(run_dir / "timeseries.npz")
     else:
         node_meta, daemon_log = _processes(manoeuvre, opts, mode, run_dir, transport)
-        loop = {"log": daemon_log.strip().splitlines()[-3:]}
+        loop = {"log": daemon_log.strip().splitlines()[-3:],
+                "recording": [str(p) for p in sorted(run_dir.glob("*.mcap"))]}
         data = np.load(run_dir / "timeseries.npz")
         bench_roll = data["roll"]
         bench_summary = node_meta["summary"]
@@ -137,7 +164,9 @@ def run_bench(manoeuvre: str = "fishhook", mes_mph: float = 50.0, mode: str = "F
     summary = {
         "transport": transport, "manoeuvre": man.name, "mode": mode, "run_dir": str(run_dir),
         "bench": {k: bench_summary[k] for k in ("outcome", "roll_rms_deg", "roll_peak_deg", "pitch_rms_deg",
-                                                "pitch_peak_deg", "two_wheel_lifts") if k in bench_summary},
+                                                "pitch_peak_deg", "two_wheel_lifts", "torque_peak_nm",
+                                                "actuator_energy_drawn_j", "winding_temp_max_c")
+                  if k in bench_summary},
         "bench_vs_batch_roll_rms_ratio": float(metrics.rms(bench_roll[:n]) / metrics.rms(ref["roll"][:n])),
         "batch": {k: {"outcome": "rollover" if r.rolled_over else "survived",
                       "roll_rms_deg": summarize(r)["roll_rms_deg"]} for k, r in batch.items()},

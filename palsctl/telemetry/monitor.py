@@ -95,7 +95,8 @@ def open_session(endpoints) -> zenoh.Session:
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", json.dumps(list(endpoints)))
     conf.insert_json5("scouting/multicast/enabled", "false")
-    return zenoh.open(conf)
+    from .zenoh_io import open_with_retry
+    return open_with_retry(conf, 15.0)
 
 
 def run(vehicle_id: str, endpoints, seconds: float | None = None, once: bool = False, console=None) -> MonitorState:

@@ -22,7 +22,7 @@ from mcap.writer import CompressionType, Writer
 
 from ..config import TelemetryConfig
 from .schemas import SCHEMAS
-from .zenoh_io import zenoh_config
+from .zenoh_io import open_with_retry, zenoh_config
 
 log = logging.getLogger("palsctl.record")
 
@@ -76,7 +76,7 @@ class Recorder:
             conf.insert_json5("mode", '"client"' if connect else json.dumps(telemetry.mode))
             conf.insert_json5("listen/endpoints", "[]")
             conf.insert_json5("connect/endpoints", json.dumps(list(connect or telemetry.connect or telemetry.listen)))
-        self.session = zenoh.open(conf)
+        self.session = open_with_retry(conf, 15.0)
         self._lock = threading.Lock()
         self.file = None
         self.files: list[Path] = []

@@ -105,6 +105,19 @@ class ZenohTelemetry:
             self.session.close()
 
 
+def open_with_retry(conf: zenoh.Config, seconds: float = 10.0) -> zenoh.Session:
+    """A client of a daemon that may still be starting: retry the connection."""
+    import time
+    end = time.monotonic() + seconds
+    while True:
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError:
+            if time.monotonic() >= end:
+                raise
+            time.sleep(0.2)
+
+
 def _finite(x):
     if isinstance(x, float):
         return x if math.isfinite(x) else None
