@@ -144,8 +144,9 @@ class Daemon:
                 if max_cycles is not None and node.cycles >= max_cycles:
                     break
             self._ramp_out(period)
-            log.info("stopped after %d cycles, %d overruns, telemetry dropped %d",
-                     node.cycles, node.overruns, self.sink.dropped)
+            log.info("stopped after %d cycles, %d overruns, telemetry offered %d, dropped %d, published %d",
+                     node.cycles, node.overruns, self.sink.offered, self.sink.dropped,
+                     self.telemetry.published if self.telemetry is not None else 0)
         finally:
             self.notifier.notify("STOPPING=1")
             self.close()
