@@ -14,7 +14,6 @@ import argparse
 import json
 import re
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -36,10 +35,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=600.0)
     args = ap.parse_args()
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
+    from palsctl.telemetry.zenoh_io import free_loopback_port
+    port = free_loopback_port()
     bindir = Path(sys.executable).parent
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "c.toml"

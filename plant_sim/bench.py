@@ -30,6 +30,7 @@ from .params import load_vehicle
 from .plot import plot_run
 from .sim import simulate
 from .summary import summarize
+from palsctl.telemetry.zenoh_io import free_loopback_port
 
 DEG = 180.0 / math.pi
 UDP_GROUP = "239.74.163.2"
@@ -43,15 +44,6 @@ def choose_transport() -> str:
     if netns_available():
         return "netns"
     return "virtual"
-
-
-def free_port() -> int:
-    import socket
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def daemon_config(interface: str, channel: str, mode: str, port: int) -> str:
@@ -69,7 +61,7 @@ def _virtual(man, mode, vehicle, run_dir, progress):
     from .node import PlantNode
     from palsctl.telemetry.recorder import Recorder
     cfg_path = run_dir / "palsctl.toml"
-    port = free_port()
+    port = free_loopback_port()
     cfg_path.write_text(daemon_config("virtual", "bench", mode, port))
     cfg = load(cfg_path)
     ctl_bus, plant_bus = can.Bus(interface="virtual", channel="bench"), can.Bus(interface="virtual", channel="bench")
@@ -99,7 +91,7 @@ def _processes(man_name, man_opts, mode, run_dir, transport):
     from palsctl.bus.netns import run_in_netns
     interface, channel = ("socketcan", "vcan0") if transport == "vcan" else ("udp_multicast", UDP_GROUP)
     cfg_path = run_dir / "palsctl.toml"
-    port = free_port()
+    port = free_loopback_port()
     cfg_path.write_text(daemon_config(interface, channel, mode, port))
     man = get_manoeuvre(man_name, **man_opts)
     cycles = int(math.ceil(man.duration / 0.002)) + 20

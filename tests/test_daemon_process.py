@@ -15,17 +15,12 @@ import pytest
 from palsctl.bus.netns import netns_available, run_in_netns
 from palsctl.config import parse
 from palsctl.runtime.daemon import Daemon
+from palsctl.telemetry.zenoh_io import free_loopback_port
 
 PALSCTL = str(Path(sys.executable).with_name("palsctl"))
 HERE = Path(__file__).resolve().parent
 
 
-def free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def test_sd_notify_ready_watchdog_stopping(tmp_path):
@@ -92,7 +87,7 @@ def test_no_watchdog_pings_while_the_loop_is_stuck(monkeypatch):
 
 
 def test_status_over_zenoh(tmp_path):
-    port = free_port()
+    port = free_loopback_port()
     cfg = tmp_path / "c.toml"
     cfg.write_text(f'[bus]\nchannel = "zst"\n[telemetry]\nlisten = ["tcp/127.0.0.1:{port}"]\n')
     proc = subprocess.Popen([PALSCTL, "run", "--config", str(cfg)], stderr=subprocess.PIPE, text=True)

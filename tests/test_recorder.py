@@ -11,16 +11,11 @@ from pathlib import Path
 
 import jsonschema
 from mcap.reader import make_reader
+from palsctl.telemetry.zenoh_io import free_loopback_port
 
 PALSCTL = str(Path(sys.executable).with_name("palsctl"))
 
 
-def _port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
 
 
 def _daemon(tmp_path, port):
@@ -30,7 +25,7 @@ def _daemon(tmp_path, port):
 
 
 def test_record_validates_and_checks(tmp_path):
-    port = _port()
+    port = free_loopback_port()
     d = _daemon(tmp_path, port)
     try:
         time.sleep(2.0)
@@ -58,7 +53,7 @@ def test_record_validates_and_checks(tmp_path):
 
 
 def test_sigkilled_recorder_leaves_a_readable_file(tmp_path):
-    port = _port()
+    port = free_loopback_port()
     d = _daemon(tmp_path, port)
     try:
         time.sleep(2.0)
@@ -78,7 +73,7 @@ def test_sigkilled_recorder_leaves_a_readable_file(tmp_path):
 
 
 def test_monitor_snapshot(tmp_path):
-    port = _port()
+    port = free_loopback_port()
     d = _daemon(tmp_path, port)
     try:
         time.sleep(2.0)

@@ -14,6 +14,7 @@ from palsctl.runtime.daemon import Daemon
 from palsctl.telemetry.schemas import SCHEMAS
 from palsctl.telemetry.sink import QueueSink
 from palsctl.telemetry.zenoh_io import _finite
+from palsctl.telemetry.zenoh_io import free_loopback_port
 
 
 class Capture(QueueSink):
@@ -52,19 +53,13 @@ def test_every_payload_validates_against_its_schema():
         jsonschema.validate(json.loads(json.dumps(_finite(dict(payload, seq=n)))), SCHEMAS[key])
 
 
-def _port():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
 
 
 def test_slow_and_many_subscribers_drop_instead_of_slowing_the_loop():
     """A subscriber that sleeps in its callback and 20 more subscribers: the loop
     completes every cycle it was asked for and the bounded queue drops instead
     (counters, not wall time)."""
-    port = _port()
+    port = free_loopback_port()
     cfg = parse({"bus": {"channel": "flood"}, "loop": {"freeze_gc": False},
                  "telemetry": {"listen": [f"tcp/127.0.0.1:{port}"], "queue_size": 4, "rate_hz": 500}})
     d = Daemon(cfg)
@@ -121,7 +116,7 @@ def test_production_acl_under_a_private_netns(tmp_path):
 
 
 def test_mode_request_over_zenoh_is_checked():
-    port = _port()
+    port = free_loopback_port()
     cfg = parse({"bus": {"channel": "zmode"}, "loop": {"freeze_gc": False},
                  "telemetry": {"listen": [f"tcp/127.0.0.1:{port}"]}})
     conf = zenoh.Config()

@@ -105,6 +105,14 @@ class ZenohTelemetry:
             self.session.close()
 
 
+def free_loopback_port() -> int:
+    """A TCP port free on 127.0.0.1 now (for a bench's or a test's zenoh endpoint)."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def open_with_retry(conf: zenoh.Config, seconds: float = 10.0) -> zenoh.Session:
     """A client of a daemon that may still be starting: retry the connection."""
     import time
