@@ -21,6 +21,7 @@ bench: $(STAMP)
 	$(VENV)/bin/plant-sim bench --manoeuvre fishhook --mes-mph 50 --mode FF_PID --out runs
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check palsctl plant_sim tests benchmarks
 	$(PY) -m pytest -n 2 tests
 
 perf: $(STAMP)

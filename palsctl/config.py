@@ -12,7 +12,6 @@ import math
 import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
 
 from .bus.transport import INTERFACES, BusConfig
 from .control.controller import MODES, PEAK_TORQUE

@@ -9,10 +9,10 @@ fresh ``DriverProgram``. The registry ``MANOEUVRES`` maps CLI names to factories
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
-from .driver import DriverCommand, DriverProgram, Observation, deg, ramp_to
+from .driver import DriverCommand, DriverProgram, deg, ramp_to
 from .errors import InputError, UnknownNameError
 
 KMH = 1.0 / 3.6

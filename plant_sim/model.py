@@ -42,12 +42,11 @@ import math
 import numpy as np
 from numba import njit
 
-from .layout import *  # noqa: F401,F403  (named indices only)
 from .layout import (
-    ACT_FIRST_ORDER, ACT_NONE, ACT_PMSM, A_ID, A_IQ, A_TEMP, A_TFO, A_XD, A_XQ, ALPHA, C_CAD, C_CB,
+    ACT_NONE, ACT_PMSM, A_ID, A_IQ, A_TEMP, A_TFO, A_XD, A_XQ, ALPHA, C_CAD, C_CB,
     C_CR, C_CT, C_DSHARE, C_FPRE, C_GAPB, C_GAPR, C_HRC, C_HSR, C_IW, C_K1, C_K3, C_KARB, C_KS,
     C_KT, C_MU, C_R0, C_RTH, C_RW, C_TB, C_TCONT, C_TPEAK, C_VK, C_X, C_Y, DPHI, DTHETA, KAPPA,
-    N_AUX, N_STATE, O_AX, O_AX_P, O_AY, O_AY_P, O_AZ, O_DDPHI, O_DDTHETA, O_DELTA, O_DS, O_FPALS,
+    O_AX, O_AX_P, O_AY, O_AY_P, O_AZ, O_DDPHI, O_DDTHETA, O_DELTA, O_DS, O_FPALS,
     O_FX, O_FY, O_FZ, O_PELEC, O_PMECH, O_ROCKER_RATE, O_S, O_TLIM, O_TLSS, OMEGA, P_ABS_OFF,
     P_ABS_ON, P_ACT_MODEL, P_BETA0, P_BETA1, P_BETA2, P_CREEP, P_CX, P_CY, P_DRAG, P_DT_PWM, P_EX,
     P_EY, P_FLUX, P_FRR, P_FZ0, P_G, P_GEAR, P_HPC, P_HPHI, P_HTHETA, P_IXX, P_IYY, P_IZZ, P_KI_I_D,

@@ -223,7 +223,7 @@ def write_report(res: dict, out: Path, wall: float) -> str:
                 "FF-PID-non": ["-", "survives (lift 2.23-2.29 s)", "survives", "survives (lift 2.26-2.38 s)"]}
     for s, row in fh.items():
         L.append(f"| {s} | " + " | ".join(outcome(row[m]) for m in study.MES) + " |")
-        L.append(f"| *paper* | " + " | ".join(paper_fh[s]) + " |")
+        L.append("| *paper* | " + " | ".join(paper_fh[s]) + " |")
     for label, table in (("sprung mass -11 %", fh_light), ("sprung mass +11 %", fh_heavy)):
         L += ["", f"Robustness, {label}:", "", "| scheme | " + " | ".join(f"{m} mph" for m in study.MES) + " |",
               "|---|" + "---|" * len(study.MES)]

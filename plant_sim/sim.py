@@ -22,7 +22,7 @@ from .errors import DivergenceError, InputError
 from .events import Interval, RolloverDetector, lift_events
 from .params import Vehicle
 from .plant import Plant
-from .sensors import Measurements, SensorModel
+from .sensors import SensorModel
 
 _C4 = [c.lower() for c in L.CORNERS]
 LOG_CHANNELS = (

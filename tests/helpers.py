@@ -1,6 +1,5 @@
 """Test helpers: a scripted sensor peer for the controller node."""
 
-import math
 
 import can
 

@@ -3,7 +3,6 @@ kernel has it, and across processes on udp_multicast inside a private network
 namespace. Bus logs in candump and ASC format."""
 
 import json
-import os
 import subprocess
 import sys
 import time

@@ -3,7 +3,6 @@ recorder leaves a readable file."""
 
 import json
 import signal
-import socket
 import subprocess
 import sys
 import time

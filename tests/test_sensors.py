@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from plant_sim import layout as L
 from plant_sim.manoeuvres import StepSteer
 from plant_sim.plant import Plant
 from plant_sim.sensors import SensorModel, body_rates, specific_force

@@ -1,6 +1,5 @@
 """Safety supervisor: states, ramps, recovery, mode requests; the gate."""
 
-import math
 
 from hypothesis import given, settings, strategies as st
 

@@ -1,8 +1,6 @@
 """Telemetry: payloads follow their schemas; zenoh never slows the loop."""
 
 import json
-import math
-import socket
 import time
 
 import jsonschema

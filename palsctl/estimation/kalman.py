@@ -27,7 +27,6 @@ the step steer, 0.068 vs 0.070 in the 35 mph fishhook), worse on ax (0.046 vs
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from filterpy.kalman import KalmanFilter

@@ -19,7 +19,7 @@ import can
 from ..bus.codec import BusCodec
 from ..bus.receive import Receiver, RxLimits, Transmitter
 from ..config import Config
-from ..control.controller import MODES, Controller, TorqueLimits
+from ..control.controller import Controller, TorqueLimits
 from ..control.feedforward import Calibration
 from ..control.gains import AttitudeGains
 from ..control.inputs import all_finite

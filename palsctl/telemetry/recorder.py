@@ -17,7 +17,6 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-import zenoh
 from mcap.writer import CompressionType, Writer
 
 from ..config import TelemetryConfig
