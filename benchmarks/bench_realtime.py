@@ -3,8 +3,10 @@
   .venv/bin/python benchmarks/bench_realtime.py [--seconds 60]
 
 Inside a private network namespace (udp_multicast): the plant node on the wall
-clock at 500 Hz and `palsctl run` (timer clock, 500 Hz), with `cyclictest` on
-the same period at the same time. Reports the plant's late ticks, the daemon's
+clock at 500 Hz and `palsctl run` (``--daemon-clock frame``: one cycle per
+sensor set, as the bench runs it; ``timer``: its own 500 Hz deadlines, so the
+latency includes the phase between the two free-running clocks, 0-2 ms), with
+`cyclictest` on the same period at the same time. Reports the plant's late ticks, the daemon's
 overruns, and the command latency -- from the plant sending a sensor set to
 receiving the first torque command after it -- p50/p99/max.
 """
@@ -25,14 +27,14 @@ from palsctl.bus.transport import BusConfig, make_bus
 from plant_sim.manoeuvres import SlowRampSteer
 from plant_sim.node import PlantNode
 from plant_sim.params import load_vehicle
-seconds = float(sys.argv[1]); tmp = Path(sys.argv[2])
+seconds = float(sys.argv[1]); tmp = Path(sys.argv[2]); clock = sys.argv[3]
 cfg = tmp / "c.toml"
 cfg.write_text('[bus]\ninterface = "udp_multicast"\nchannel = "239.74.163.2"\n[telemetry]\nenabled = false\n'
-               '[safety]\noverrun_limit_per_s = 100000\n')
+               f'[safety]\noverrun_limit_per_s = 100000\n[loop]\nclock = "{clock}"\n')
 palsctl = str(Path(sys.executable).with_name("palsctl"))
 d = subprocess.Popen([palsctl, "run", "--config", str(cfg)], stderr=subprocess.PIPE, text=True)
 cyc = None
-if len(sys.argv) > 3:
+if len(sys.argv) > 4:
     cyc = subprocess.Popen(["cyclictest", "-q", "-m", "-i", "2000", "-l", str(int(seconds * 500)), "-h", "20000"],
                            stdout=subprocess.PIPE, text=True)
 time.sleep(2.0)
@@ -85,6 +87,7 @@ def main() -> None:
     from palsctl.bus.netns import netns_available, run_in_netns
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--daemon-clock", choices=("frame", "timer"), default="frame")
     args = ap.parse_args()
     if not netns_available():
         print("needs a private network namespace (root)")
@@ -92,14 +95,16 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         probe = Path(tmp) / "probe.py"
         probe.write_text("import re\n" + PROBE)
-        argv = [sys.executable, str(probe), str(args.seconds), tmp] + (["cyc"] if shutil.which("cyclictest") else [])
+        argv = [sys.executable, str(probe), str(args.seconds), tmp, args.daemon_clock] + (
+            ["cyc"] if shutil.which("cyclictest") else [])
         r = run_in_netns([argv], timeout=args.seconds * 3 + 120, workdir=tmp)
     if r.returncodes != [0]:
         print("failed:", r.stderr[0][-2000:])
         return
     v = json.loads(r.stdout[0].strip().splitlines()[-1])
     p50, p99, mx = v["latency_us"]
-    print(f"realtime 500 Hz, {args.seconds:.0f} s over udp_multicast: command latency p50 {p50:.0f} us, "
+    print(f"realtime 500 Hz, daemon clock {args.daemon_clock}, {args.seconds:.0f} s over udp_multicast: "
+          f"command latency p50 {p50:.0f} us, "
           f"p99 {p99:.0f} us, max {mx:.0f} us ({v['commands']} commands)")
     print(f"plant late ticks {v['plant_late_ticks']}, daemon overruns {v['daemon_overruns']}")
     if v.get("cyclictest_us"):
