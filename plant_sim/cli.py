@@ -113,7 +113,8 @@ def cmd_node(args) -> int:
     # give the controller time to open its bus
     while __import__("time").monotonic() - time_start < args.start_delay:
         bus.recv(timeout=0.05)
-    node = PlantNode(load_vehicle(args.config, args.payload), man, bus, clock=args.clock)
+    node = PlantNode(load_vehicle(args.config, args.payload), man, bus, clock=args.clock,
+                     cmd_timeout=args.cmd_timeout)
     session = None
     if args.zenoh_connect:
         import zenoh
@@ -217,6 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     nd.add_argument("--interface", default="virtual")
     nd.add_argument("--channel", default="pals")
     nd.add_argument("--clock", default="lockstep", help="lockstep or realtime")
+    nd.add_argument("--cmd-timeout", type=float, default=0.02,
+                    help="zero torque after this long without a valid Rocker_Torque_Cmd [s]")
     nd.add_argument("--start-delay", type=float, default=2.0, help="wait for the controller [s]")
     nd.add_argument("--out", default="runs/node")
     nd.add_argument("--zenoh-connect", help="publish ground truth on pals/<vid>/plant/** to this endpoint")

@@ -94,3 +94,33 @@ def test_plot_a_run_and_a_recording(tmp_path):
     r.save_npz(tmp_path / "timeseries.npz")
     png = plot(tmp_path)
     assert png.exists() and png.stat().st_size > 10000
+
+
+def test_monitor_keeps_working_when_the_daemon_restarts(tmp_path):
+    from palsctl.telemetry.monitor import MonitorState, open_session
+    port = free_loopback_port()
+    d = _daemon(tmp_path, port)
+    seen = []
+    time.sleep(2.0)
+    state = MonitorState()
+    session = open_session([f"tcp/127.0.0.1:{port}"])
+    sub = session.declare_subscriber("pals/pals-suv/telemetry/loop",
+                                     lambda s: (state.on_sample(s), seen.append(json.loads(s.payload.to_string())["cycles"])))
+    try:
+        time.sleep(2.0)
+        d.send_signal(signal.SIGTERM)
+        d.wait(timeout=15)
+        n_before = len(seen)
+        d = _daemon(tmp_path, port)
+        for _ in range(40):
+            time.sleep(0.5)
+            if len(seen) > n_before + 50:
+                break
+    finally:
+        d.send_signal(signal.SIGTERM)
+        d.wait(timeout=15)
+        sub.undeclare()
+        session.close()
+    assert n_before > 50
+    after = seen[n_before:]
+    assert after and min(after) < max(seen[:n_before]), "samples from the restarted daemon (its cycle count restarted)"
