@@ -7,8 +7,6 @@ everything here is set-up or bookkeeping, nothing runs per RK4 stage.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
 from . import layout as L
@@ -229,13 +227,6 @@ def initial_actuator_state(p: np.ndarray) -> np.ndarray:
     return act
 
 
-@dataclass
-class PlantStep:
-    """What one call of ``Plant.step`` returns: the outputs at the end of the step."""
-
-    ok: bool
-
-
 class Plant:
     """Vehicle + actuators with their state; ``step`` advances by whole plant steps."""
 
@@ -289,7 +280,6 @@ def mechanical_energy(p: np.ndarray, x: np.ndarray) -> float:
     wheels) + gravity + springs + anti-roll bars + stops + tyre vertical and the
     tyre deflections behind the relaxed slips. Used to check the integrator and the
     force bookkeeping with the dampers removed."""
-    from .model import stop_force  # noqa: F401 (documents where the stop law lives)
     ms, m, hphi, hth = p[L.P_MS], p[L.P_M], p[L.P_HPHI], p[L.P_HTHETA]
     phi, th, dphi, dth = x[L.PHI], x[L.THETA], x[L.DPHI], x[L.DTHETA]
     vx, vy = x[L.VX], x[L.VY]

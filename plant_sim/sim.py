@@ -112,9 +112,8 @@ class Result:
         return float(self.t[-1] / self.wall_time) if self.wall_time > 0 else float("inf")
 
     def save_npz(self, path) -> None:
-        np.savez_compressed(path, **self.channels, events=np.array(
-            [(e.kind, e.side, e.start, e.end) for e in self.events], dtype=object),
-            allow_pickle=False) if False else np.savez_compressed(path, **self.channels)
+        """Every channel as a named array (events and summary go to summary.json)."""
+        np.savez_compressed(path, **self.channels)
 
     def save_csv(self, path) -> None:
         np.savetxt(path, self.data, delimiter=",", header=",".join(LOG_CHANNELS), comments="")
