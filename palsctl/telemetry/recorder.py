@@ -41,6 +41,7 @@ class McapFile:
         self.channels: dict = {}
         self.count = 0
         self.opened = time.monotonic()
+        self._flushed = self.opened
 
     def write(self, topic: str, suffix: str, payload: bytes, log_time_ns: int, pub_time_ns: int) -> None:
         ch = self.channels.get(topic)
@@ -51,8 +52,11 @@ class McapFile:
             ch = self.writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
             self.channels[topic] = ch
         self.writer.add_message(channel_id=ch, log_time=log_time_ns, data=payload, publish_time=pub_time_ns)
-        self._fh.flush()      # a finished chunk reaches the OS now, not when Python's buffer fills
         self.count += 1
+        now = time.monotonic()
+        if now - self._flushed >= 0.2:      # finished chunks reach the OS within 0.2 s
+            self._fh.flush()
+            self._flushed = now
 
     @property
     def size(self) -> int:
