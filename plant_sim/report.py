@@ -188,8 +188,10 @@ def write_report(res: dict, out: Path, wall: float) -> str:
     fig_fits(out)
     L = ["# The paper's study on this plant", "",
          f"`make reproduce` ({len(res)} runs on {study.os.cpu_count()} cores, {wall:.0f} s wall). One parameter set "
-         "(`plant_sim/data/suv.toml`), Table II gains (read per degree), controllers saturating at the 273 N m "
-         "peak with the plant's thermal model derating sustained torque to continuous. Figures beside this file.", "",
+         "(`plant_sim/data/suv.toml`), Table II gains read in SI (N m per rad, per rad s, per rad/s), controllers "
+         "saturating at the 273 N m peak with the plant's thermal model derating sustained torque to continuous; "
+         "FF-PID-non takes its accelerations from the driver's inputs (fitted understeer curve and lateral lag) as "
+         "the paper's section II-A. Figures beside this file.", "",
          "## Step steer, 100 km/h, 48.6 deg (Fig. 9)", "",
          "| scheme | roll RMS mitigation vs passive (ours) | paper | largest roll rebound after the first peak |",
          "|---|---|---|---|"]
@@ -240,6 +242,27 @@ def write_report(res: dict, out: Path, wall: float) -> str:
           "| run | nonlinear fit | steady-state model (eqs. 1-5) |", "|---|---|---|"]
     for label, row in acc.items():
         L.append(f"| {label} | {row['fitted']:.0f} | {row['steady-state']:.0f} |")
+    L += ["", "## Deviations from the paper, and why", "",
+          f"- Step steer: PALS-PID {fmt(step['PALS-PID']['mitigation'])} % and FF-PID-non "
+          f"{fmt(step['FF-PID-non']['mitigation'])} % against the paper's 42 % and 52 % (the ordering and the "
+          "smaller rebound hold). At 8 m/s^2 the torque saturates at 273 N m; the tyres' own roll (Table I's "
+          "290 kN/m, ~1.1 deg at 8 m/s^2) is beyond the actuators' reach, and the Table II gains, read in SI, "
+          "make a slow PALS-PID on this plant.",
+          "- Table II's units: read per degree, the PID limit-cycles on this plant (a 2.5 Hz, +-273 N m roll "
+          "oscillation in steady-state cornering, also with ideal sensors), so the SI reading is used. It leaves "
+          "PALS-PID weak in the sinusoid (RMS roll at or above passive) where the paper has ~50 %: the car without "
+          "an anti-roll bar relies on the PID for all its roll stiffness.",
+          "- Fishhook: this plant's rollover is quasi-static: with the lateral friction needed for the passive "
+          "40 mph rollover (mu_y 1.4) the car holds ~1.1 g after the reversal, above its tip threshold, and no "
+          "suspension changes the steady load transfer, so PALS-PID and FF-PID-non also roll over from 40 mph. "
+          "The paper's active cars survive because its rollover is dynamic (roll overshoot), which a suspension "
+          "can damp. The levelled body also delays the roll-rate-triggered reversal (FF-PID-non's first turn lasts "
+          "longer).",
+          "- Emergency stop: PALS-PID corrects ~65 % of the pitch in the stop, more than the paper's ~35 %.",
+          "- Brake in a turn: FF-PID-non settles (PALS-PID never enters the 2 % band) and its standstill spike is "
+          "smaller, but not absent; the fitted model is no better than eqs. 1-5 there (the fit's ax part comes "
+          "from straight-line braking).",
+          "- Calibration choices behind all of this are in `plant_sim/data/suv.toml` (each with its reason)."]
     text = "\n".join(L) + "\n"
     (out / "report.md").write_text(text)
     return text
