@@ -258,7 +258,8 @@ def write_report(res: dict, out: Path, wall: float) -> str:
           "The paper's active cars survive because its rollover is dynamic (roll overshoot), which a suspension "
           "can damp. The levelled body also delays the roll-rate-triggered reversal (FF-PID-non's first turn lasts "
           "longer).",
-          "- Emergency stop: PALS-PID corrects ~65 % of the pitch in the stop, more than the paper's ~35 %.",
+          f"- Emergency stop: PALS-PID corrects {fmt(ab['PALS-PID']['stop_correction'], '.0f')} % of the pitch in "
+          "the stop, more than the paper's ~35 %.",
           "- Brake in a turn: FF-PID-non settles (PALS-PID never enters the 2 % band) and its standstill spike is "
           "smaller, but not absent; the fitted model is no better than eqs. 1-5 there (the fit's ax part comes "
           "from straight-line braking).",
