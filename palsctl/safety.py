@@ -73,22 +73,19 @@ class Supervisor:
     healthy: int = 0
     _last_crc: int = 0
     _last_counter: int = 0
+    _rejected: bool = False              # a mode request was refused since the last step
     _pending: list = field(default_factory=list)
 
     # --- mode requests ------------------------------------------------------------
     def request_mode(self, mode: str, t: float, source: str = "config") -> bool:
         """Check a mode request against the allowed transitions."""
         if mode not in MODES:
-            self._pending.append(Event(t, "warning", f"mode request {mode!r} from {source} rejected: unknown mode"))
-            return False
+            return self._reject(t, f"mode request {mode!r} from {source} rejected: unknown mode")
         if mode.startswith("FF") and not self.ff_available:
-            self._pending.append(Event(t, "warning", f"mode request {mode} from {source} rejected: "
-                                                     "no valid calibration (PID and OFF are available)"))
-            return False
+            return self._reject(t, f"mode request {mode} from {source} rejected: "
+                                   "no valid calibration (PID and OFF are available)")
         if self.state == State.FAULT and mode != "OFF":
-            self._pending.append(Event(t, "warning", f"mode request {mode} from {source} rejected: in FAULT, "
-                                                     "request OFF first"))
-            return False
+            return self._reject(t, f"mode request {mode} from {source} rejected: in FAULT, request OFF first")
         if mode == self.requested and self.state != State.FAULT:
             return True
         self._pending.append(Event(t, "info", f"mode {self.requested} -> {mode} (requested by {source})"))
@@ -96,6 +93,11 @@ class Supervisor:
             self._to(State.INIT, t, "fault acknowledged by an OFF request")
         self.requested = mode
         return True
+
+    def _reject(self, t: float, message: str) -> bool:
+        self._pending.append(Event(t, "warning", message))
+        self._rejected = True
+        return False
 
     # --- the cycle --------------------------------------------------------------
     def step(self, t: float, dt: float, health: Health, inputs_valid: bool,
@@ -116,9 +118,9 @@ class Supervisor:
             faults.add("OVERRUN")
         if actuator_faults & ACTUATOR_FATAL:
             faults.add("ACTUATOR_FAULT")
-        if any(e.message.endswith(("rejected: unknown mode", "(PID and OFF are available)", "request OFF first"))
-               for e in self._pending):
+        if self._rejected:
             faults.add("MODE_REJECTED")
+            self._rejected = False
 
         required_bad = any(f in faults for f in set(REQUIRED.values()) | {"INPUT_RANGE", "OVERRUN"})
         ff_bad = any(f in faults for f in FEEDFORWARD_ONLY.values())

@@ -66,6 +66,7 @@ class ControlNode:
         self._status = codec.spec("Controller_Status")
         self._optional = {m for m, _, _ in INPUT_MAP.values()} - set(REQUIRED)
         self._own_ids = {s.frame_id for s in codec.sent_by("PALSCTL")}   # echoes on udp_multicast
+        self._zeros = {n: dict.fromkeys(codec.spec(n).signals, 0.0) for n in self._optional}
         self._next_status = 0.0
         self._next_tel = 0.0
         self._next_status_tel = 0.0
@@ -155,9 +156,11 @@ class ControlNode:
         return self.torque
 
     def _values(self, name: str):
+        """Last valid values; a never-received optional message reads as zeros (the
+        supervisor tracks its health separately), a required one as missing."""
         v = self.rx.values(name)
         if v is None and name in self._optional:
-            return _ZEROS.setdefault(name, dict.fromkeys(self.codec.spec(name).signals, 0.0))
+            return self._zeros[name]
         return v
 
     def fault_bits(self, faults) -> int:
@@ -205,5 +208,3 @@ class ControlNode:
                 "faults": sorted(d.faults) if d else [], "scale": d.scale if d else 0.0,
                 "overruns": self.overruns, "cycles": self.cycles}
 
-
-_ZEROS: dict = {}
