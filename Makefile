@@ -24,10 +24,15 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check palsctl plant_sim tests benchmarks
 	$(PY) -m pytest -n 2 tests
 
+# Performance figures (printed, never asserted); ~6 minutes.
 perf: $(STAMP)
 	$(PY) benchmarks/plant_speed.py
-	$(PY) benchmarks/bus_speed.py
+	$(PY) benchmarks/bus_speed.py --seconds 60
 	$(PY) benchmarks/controller_speed.py
+	$(PY) benchmarks/daemon_speed.py --seconds 60
+	$(PY) benchmarks/estimator_quality.py
+	$(PY) benchmarks/bench_realtime.py --seconds 60
+	$(PY) benchmarks/recorder_speed.py --seconds 60
 
 # The paper's section IV on our plant: results/report.md and figures.
 reproduce: $(STAMP)
