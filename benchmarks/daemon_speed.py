@@ -72,7 +72,9 @@ def latency(seconds: float, fifo: bool) -> None:
     cfg = parse({"bus": {"channel": "bench-l"}, "telemetry": {"enabled": False},
                  "loop": {"realtime": fifo, "priority": 80}})
     n = int(seconds * 500)
-    lat = np.zeros(n + 10, dtype=np.int64)          # preallocated: the probe itself must not grow the RSS
+    # preallocated and written through (np.zeros pages are only made resident when first
+    # written, which would show up as growth): the probe itself must not grow the RSS
+    lat = np.full(n + 10, -1, dtype=np.int64)
 
     def hook(dm, now):
         k = dm.node.cycles - 1
