@@ -73,6 +73,20 @@ class DriverProgram:
         raise NotImplementedError
 
 
+class SteeringAtSpeed(DriverProgram):
+    """Hold ``speed`` with the pedals and steer by ``steer_at(t)`` [rad]: the driver
+    program of every open-loop constant-speed manoeuvre."""
+
+    def __init__(self, vehicle: Vehicle, dt: float, speed: float, steer_at):
+        super().__init__(vehicle, dt)
+        self.target_speed = speed
+        self.steer_at = steer_at
+
+    def command(self, t: float, obs: Observation) -> DriverCommand:
+        th, br = self.speed.command(self.target_speed, 0.0, obs.speed, self.dt)
+        return DriverCommand(self.steer_at(t), th, br)
+
+
 def ramp_to(t: float, t0: float, rate: float, target: float) -> float:
     """0 before t0, then a ramp at ``rate`` [unit/s] that holds at ``target``."""
     if t <= t0:

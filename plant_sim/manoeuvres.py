@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
-from .driver import DriverCommand, DriverProgram, deg, ramp_to
+from .driver import DriverCommand, DriverProgram, SteeringAtSpeed, deg, ramp_to
 from .errors import InputError, UnknownNameError
 
 KMH = 1.0 / 3.6
@@ -20,8 +20,16 @@ MPH = 0.44704
 G = 9.81
 
 
+class _EntersAtSpeed:
+    """Manoeuvres that start rolling at their ``speed`` field."""
+
+    @property
+    def initial_speed(self) -> float:
+        return self.speed
+
+
 @dataclass(frozen=True)
-class StepSteer:
+class StepSteer(_EntersAtSpeed):
     """ISO 7401 step steer: constant speed, ramp at ``rate`` to ``angle``."""
 
     speed: float = 100 * KMH
@@ -30,10 +38,6 @@ class StepSteer:
     t_start: float = 1.0
     hold: float = 5.0
     name: str = "step-steer"
-
-    @property
-    def initial_speed(self) -> float:
-        return self.speed
 
     @property
     def duration(self) -> float:
@@ -45,18 +49,11 @@ class StepSteer:
                 "steady": (self.duration - 1.5, self.duration)}
 
     def driver(self, vehicle, dt):
-        m = self
-
-        class Program(DriverProgram):
-            def command(self, t, obs):
-                th, br = self.speed.command(m.speed, 0.0, obs.speed, self.dt)
-                return DriverCommand(ramp_to(t, m.t_start, m.rate, m.angle), th, br)
-
-        return Program(vehicle, dt)
+        return SteeringAtSpeed(vehicle, dt, self.speed, lambda t: ramp_to(t, self.t_start, self.rate, self.angle))
 
 
 @dataclass(frozen=True)
-class SlowRampSteer:
+class SlowRampSteer(_EntersAtSpeed):
     """Constant speed, steering-wheel angle rising linearly: ISO 4138 steady-state
     cornering (0 -> 60 deg in 400 s at 100 km/h) and NHTSA's slowly increasing
     steer (13.5 deg/s at 50 mph) that calibrates the fishhook."""
@@ -68,10 +65,6 @@ class SlowRampSteer:
     name: str = "steady-state-cornering"
 
     @property
-    def initial_speed(self) -> float:
-        return self.speed
-
-    @property
     def duration(self) -> float:
         return self.t_start + self.ramp_time
 
@@ -80,19 +73,12 @@ class SlowRampSteer:
         return {"ramp": (self.t_start, self.duration)}
 
     def driver(self, vehicle, dt):
-        m = self
-        rate = m.angle / m.ramp_time
-
-        class Program(DriverProgram):
-            def command(self, t, obs):
-                th, br = self.speed.command(m.speed, 0.0, obs.speed, self.dt)
-                return DriverCommand(ramp_to(t, m.t_start, rate, m.angle), th, br)
-
-        return Program(vehicle, dt)
+        rate = self.angle / self.ramp_time
+        return SteeringAtSpeed(vehicle, dt, self.speed, lambda t: ramp_to(t, self.t_start, rate, self.angle))
 
 
 @dataclass(frozen=True)
-class BrakeInTurn:
+class BrakeInTurn(_EntersAtSpeed):
     """ISO 7975 brake in a turn: hold a circle of ``radius`` at ``speed`` (yaw-rate
     path following), then fix the steering wheel and brake at ``decel`` to a stop."""
 
@@ -102,10 +88,6 @@ class BrakeInTurn:
     t_brake: float = 8.0
     hold_after_stop: float = 3.0
     name: str = "brake-in-turn"
-
-    @property
-    def initial_speed(self) -> float:
-        return self.speed
 
     @property
     def duration(self) -> float:
@@ -146,7 +128,7 @@ class BrakeInTurn:
 
 
 @dataclass(frozen=True)
-class ConstantDeceleration:
+class ConstantDeceleration(_EntersAtSpeed):
     """Straight line from ``speed``, braking at ``decel`` (speed PI on a ramp) to
     ``v_end``: the paper's calibration run for the ax part of the compensation."""
 
@@ -155,10 +137,6 @@ class ConstantDeceleration:
     v_end: float = 10 * KMH
     t_brake: float = 2.0
     name: str = "constant-deceleration"
-
-    @property
-    def initial_speed(self) -> float:
-        return self.speed
 
     @property
     def duration(self) -> float:
@@ -313,7 +291,7 @@ class Fishhook:
 
 
 @dataclass(frozen=True)
-class Sinusoid:
+class Sinusoid(_EntersAtSpeed):
     """ISO 7401 continuous sinusoidal steer at constant speed."""
 
     frequency: float = 0.6
@@ -329,10 +307,6 @@ class Sinusoid:
             raise InputError(f"sinusoid.frequency: {self.frequency} Hz outside [0.05, 5]")
 
     @property
-    def initial_speed(self) -> float:
-        return self.speed
-
-    @property
     def duration(self) -> float:
         return self.t_start + self.cycles / self.frequency + self.tail
 
@@ -342,19 +316,14 @@ class Sinusoid:
         return {"sine": (self.t_start + 1.0 / self.frequency, self.t_start + self.cycles / self.frequency)}
 
     def driver(self, vehicle, dt):
-        m = self
-        end = m.t_start + m.cycles / m.frequency
+        end = self.t_start + self.cycles / self.frequency
 
-        class Program(DriverProgram):
-            def command(self, t, obs):
-                th, br = self.speed.command(m.speed, 0.0, obs.speed, self.dt)
-                if m.t_start < t < end:
-                    steer = m.amplitude * math.sin(2 * math.pi * m.frequency * (t - m.t_start))
-                else:
-                    steer = 0.0
-                return DriverCommand(steer, th, br)
+        def steer(t):
+            if self.t_start < t < end:
+                return self.amplitude * math.sin(2 * math.pi * self.frequency * (t - self.t_start))
+            return 0.0
 
-        return Program(vehicle, dt)
+        return SteeringAtSpeed(vehicle, dt, self.speed, steer)
 
 
 @dataclass(frozen=True)
