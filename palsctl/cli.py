@@ -32,24 +32,22 @@ START = time.monotonic()        # "nothing answers within 3 s" counts from here,
 from .errors import ConfigError, NoPeerError, PalsError
 
 
-def _bitrate(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer [bit/s]") from None
-    if not 10_000 <= v <= 1_000_000:
-        raise argparse.ArgumentTypeError(f"{v} outside [10000, 1000000] bit/s (classic CAN)")
-    return v
+def _int_in(lo: int, hi: int, what: str, unit: str = ""):
+    """An argparse type: an integer in [``lo``, ``hi``]; ``what`` is what a
+    non-integer is not ("a port number"), ``unit`` follows the range in the error."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{v} outside [{lo}, {hi}]{unit}")
+        return v
+    return parse
 
 
-def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"{v} outside [0, 65535]")
-    return v
+_bitrate = _int_in(10_000, 1_000_000, "an integer [bit/s]", " bit/s (classic CAN)")
+_port = _int_in(0, 65535, "a port number")
 
 
 def _mcap_file(text: str) -> str:
