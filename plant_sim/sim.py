@@ -22,7 +22,7 @@ from .errors import DivergenceError, InputError
 from .vehicle.events import Interval, RolloverDetector, lift_events
 from .vehicle.faults import HEALTHY, ActuatorSetup
 from .vehicle.params import Vehicle
-from .vehicle.plant import Plant
+from .vehicle.plant import PLANT_DT, Plant
 from .vehicle.sensors import SensorModel
 
 _C4 = [c.lower() for c in L.CORNERS]
@@ -167,7 +167,7 @@ def _control_period(controller, given: float | None) -> float:
     return default_period()
 
 
-def simulate(vehicle: Vehicle, manoeuvre, controller=None, *, dt: float = 1e-3,
+def simulate(vehicle: Vehicle, manoeuvre, controller=None, *, dt: float = PLANT_DT,
              control_period: float | None = None, actuator_model: str = "pmsm",
              sensors: bool = True, seed: int = 0, stop_on_rollover: bool = True,
              actuators: ActuatorSetup = HEALTHY, progress=None) -> Result:

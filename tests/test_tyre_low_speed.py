@@ -142,3 +142,44 @@ def test_aligning_moment_reverses_rolling_backwards(passive):
     tp, tm = passive.tyre.trail_nominal, passive.steering.caster_trail
     assert forward > 0.0, "the side force, behind the steering axis, turns the wheels towards the slide"
     assert backward / forward == pytest.approx((tm - tp) / (tm + tp), abs=0.02)
+
+
+def test_the_braked_car_stands_still_at_the_plant_step():
+    """Full brake from 3 m/s at the shipped plant step: the car stops and stays.
+    Measured: |v_x| 5e-5 m/s at 4 s, 2.0 mm moved in the last 2 s (at a 2 ms
+    step, before it was refused: 0.13 m/s and 0.25 m, the wheels limit-cycling
+    at 0.75 rad/s: RK4 beyond its stability limit on the braked wheel,
+    ``plant.PLANT_DT``)."""
+    from plant_sim.vehicle.plant import PLANT_DT
+    assert PLANT_DT <= 1e-3
+    plant = Plant(load_vehicle("passive"))
+    assert plant.dt == PLANT_DT
+    plant.x[L.VX] = 3.0
+    for i in range(4):
+        plant.x[L.OMEGA + i] = 3.0 / plant.p[L.C_RW + i]
+    plant.set_inputs(0.0, 0.0, 1.0)
+    half = int(round(2.0 / plant.dt))
+    plant.step(half)
+    x_mid = plant.x[L.X]
+    plant.step(half)
+    assert abs(plant.x[L.VX]) < 1e-3, "the braked car has stopped"
+    assert abs(plant.x[L.X] - x_mid) < 0.01, "and does not creep"
+
+
+@pytest.mark.parametrize("dt", [2e-3, 1.5e-3, 1e-6])
+def test_a_plant_step_outside_its_range_is_refused_naming_the_field(dt):
+    from plant_sim.errors import InputError
+    with pytest.raises(InputError, match=r"^dt: plant step .* outside \[1e-05, 0\.001\] s"):
+        Plant(load_vehicle("passive"), dt=dt)
+
+
+def test_every_runner_defaults_to_the_plant_step():
+    """The batch simulator and the bench node take the plant's own step (no
+    second default that could drift above 1 ms)."""
+    import inspect
+
+    from plant_sim.bench.node import PlantNode
+    from plant_sim.sim import simulate
+    from plant_sim.vehicle.plant import PLANT_DT
+    for runner in (simulate, PlantNode, Plant):
+        assert inspect.signature(runner).parameters["dt"].default == PLANT_DT, runner

@@ -33,7 +33,7 @@ from ..vehicle import layout as L
 from ..scenarios.driver import Observation
 from ..vehicle.events import RolloverDetector, lift_events
 from ..vehicle.faults import HEALTHY, ActuatorSetup
-from ..vehicle.plant import Plant
+from ..vehicle.plant import PLANT_DT, Plant
 from ..vehicle.sensors import SensorModel
 from ..sim import _FZ, _LIFT, LOG_CHANNELS, Result, _fill_row
 
@@ -70,7 +70,7 @@ def zenoh_publisher(session, vehicle_id: str):
 
 class PlantNode:
     def __init__(self, vehicle, manoeuvre, bus, clock: str = "lockstep", period: float | None = None,
-                 dt: float = 1e-3, actuator_model: str = "pmsm", seed: int = 0, cmd_timeout: float = 0.02,
+                 dt: float = PLANT_DT, actuator_model: str = "pmsm", seed: int = 0, cmd_timeout: float = 0.02,
                  lockstep_wait: float = 1.0, stop_on_rollover: bool = True, max_misses_in_row: int = 5,
                  actuators: ActuatorSetup = HEALTHY, pace: bool = False):
         if clock not in ("lockstep", "realtime"):

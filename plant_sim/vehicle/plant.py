@@ -20,6 +20,17 @@ G = 9.81  # [m/s^2]
 
 ACTUATOR_MODELS = {"pmsm": L.ACT_PMSM, "first-order": L.ACT_FIRST_ORDER}
 
+# [s] the integrator's (RK4) step: the default, and the largest a Plant accepts.
+# A braked wheel near standstill is stiff: the brake's Coulomb smoothing
+# (tanh(omega / creep_speed), suv.toml brakes.creep_speed) acts as a viscous
+# damper of T_brake / creep_speed, 5500 N m / 2 rad/s on a 1.6 kg m^2 front
+# wheel at full pedal: an eigenvalue of -1719 1/s, and RK4 is stable on the
+# real axis only to |lambda h| <= 2.785, h <= 1.62 ms. At 1 ms (lambda h = 1.72)
+# the braked car stands still (< 1e-16 m/s standing); at 2 ms the wheel spin
+# limit-cycles and the car creeps at 0.13 m/s for ever, full brake on.
+PLANT_DT = 1e-3
+MIN_DT = 1e-5               # [s] a sanity bound: a step below it is a typo (100x the default's run time)
+
 
 def corner_static_loads(v: Vehicle) -> np.ndarray:
     """Static sprung load on each spring [N] for this configuration and payload
@@ -253,10 +264,11 @@ class Plant:
     ``actuators`` injects faults and per-corner fail-safes (``faults.ActuatorSetup``);
     ``set_command_lost`` is the inverters' command timeout."""
 
-    def __init__(self, vehicle: Vehicle, dt: float = 1e-3, actuator_model: str = "pmsm",
+    def __init__(self, vehicle: Vehicle, dt: float = PLANT_DT, actuator_model: str = "pmsm",
                  speed: float = 0.0, actuators: ActuatorSetup = HEALTHY):
-        if not 1e-5 <= dt <= 2e-3:
-            raise InputError(f"dt: {dt} s outside [1e-5, 2e-3] (the model is calibrated at <= 1 ms)")
+        if not MIN_DT <= dt <= PLANT_DT:
+            raise InputError(f"dt: plant step {dt:g} s outside [{MIN_DT:g}, {PLANT_DT:g}] s (a longer RK4 step "
+                             "is unstable on a braked wheel: the braked car creeps)")
         if not 0.0 <= speed <= vehicle.tyre.max_speed:
             raise InputError(f"speed: {speed} m/s outside the tyre model's range "
                              f"[0, {vehicle.tyre.max_speed}]")
