@@ -7,7 +7,10 @@ valid command for ``cmd_timeout`` -> the inverters fall to their hardware
 fail-safe (``actuator.fail_safe``: active short circuit by default, see
 ``plant_sim.vehicle.faults``) until commands return, counted and flagged
 (CMD_TIMEOUT); the first valid command after it is applied at once, no ramp of
-the actuator's own (the DBC's Rocker_Torque_Cmd comment: the controller ramps). ``actuators`` injects actuator faults. Clocks:
+the actuator's own (the DBC's Rocker_Torque_Cmd comment: the controller ramps).
+An over-current trip of a drive is reported as OVERCURRENT on the next
+``Actuator_Health`` frame, even when the drive has restarted by then.
+``actuators`` injects actuator faults. Clocks:
 
 * ``lockstep``: after sending sensor set k (``Ride_Height`` last, the
   controller's frame trigger) the node waits -- bounded -- for the command that
@@ -100,6 +103,7 @@ class PlantNode:
         self.lockstep_misses = 0
         self.timeouts = 0
         self.timed_out = False
+        self._trips_reported = self.plant.act[:, L.A_TRIPS].copy()    # over-current trips on the last health frame
         self.listeners = self.port.listeners     # e.g. a can.Logger for the bench's candump log
         self.publish = None          # publish(key_suffix, dict): ground truth on pals/<vid>/plant/**
         self.truth_every = max(1, int(round(1.0 / (TRUTH_RATE_HZ * period))))
@@ -134,12 +138,22 @@ class PlantNode:
                 return self._cmd_state.accepted > before
 
     def _actuator_health(self) -> dict:
-        temps = self.plant.act[:, L.A_TEMP]
+        """The next ``Actuator_Health`` frame's values, as the DBC's FaultFL
+        comment says: OVERTEMP while derating, CMD_TIMEOUT while the command is
+        lost, OVERCURRENT when the drive tripped since the previous frame (a trip
+        the drive has already restarted from included) or is still held in its
+        fail-safe by one; winding temperatures [degC]."""
+        act = self.plant.act
+        bits = self.contract.actuator_fault_bits
         out = {}
         for i, c in enumerate(self.contract.corners):
-            out[f"Fault{c}"] = ((1 if temps[i] > self.vehicle.actuator.derate_start_temperature else 0)
-                                | (8 if self.timed_out else 0))
-            out[f"WindingTemp{c}"] = float(temps[i])
+            tripped = act[i, L.A_TRIPPED] != 0.0 or act[i, L.A_TRIPS] > self._trips_reported[i]
+            out[f"Fault{c}"] = ((bits["OVERTEMP"] if act[i, L.A_TEMP] > self.vehicle.actuator.derate_start_temperature
+                                 else 0)
+                                | (bits["OVERCURRENT"] if tripped else 0)
+                                | (bits["CMD_TIMEOUT"] if self.timed_out else 0))
+            out[f"WindingTemp{c}"] = float(act[i, L.A_TEMP])
+        self._trips_reported = act[:, L.A_TRIPS].copy()
         return out
 
     def run(self, progress=None) -> Result:
@@ -229,4 +243,5 @@ class PlantNode:
                             "command_timeouts": self.timeouts, "crc_errors": health.crc_errors,
                             "counter_errors": health.counter_errors,
                             "lost": sum(m.lost for m in health.messages.values()),
+                            "overcurrent_trips": [int(n) for n in plant.act[:, L.A_TRIPS]],
                             "commands": self._cmd_state.accepted})

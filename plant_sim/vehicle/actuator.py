@@ -37,7 +37,9 @@ The PMSM drive, per corner:
   field-weakening current, the drive cannot hold its current: the machine
   brakes as a generator until the over-current trip.
 * **Over-current trip**: |i| > ``overcurrent_trip`` in a controlled mode puts the
-  inverter into its configured fail-safe (``A_TRIPPED``); it restarts once the
+  inverter into its configured fail-safe (``A_TRIPPED``, counted in
+  ``A_TRIPS``: the bench node reports OVERCURRENT from the count, as a trip and
+  its restart can both fall inside one plant step); it restarts once the
   current is back inside the current limit at a speed where the references
   are feasible again.
 * **Active short circuit** (``INV_SHORT``): v = 0; the steady state is
@@ -67,8 +69,8 @@ import math
 from numba import njit
 
 from .layout import (
-    ACT_NONE, ACT_PMSM, A_FAIL_SAFE, A_ID, A_IQ, A_MODE, A_STUCK, A_TEMP, A_TFO, A_TRIPPED, A_XD,
-    A_XQ, C_RTH, C_TCONT, C_TPEAK, INV_OPEN, INV_SHORT, INV_STUCK, O_MODE, O_PELEC, O_PLOSS,
+    ACT_NONE, ACT_PMSM, A_FAIL_SAFE, A_ID, A_IQ, A_MODE, A_STUCK, A_TEMP, A_TFO, A_TRIPPED, A_TRIPS,
+    A_XD, A_XQ, C_RTH, C_TCONT, C_TPEAK, INV_OPEN, INV_SHORT, INV_STUCK, O_MODE, O_PELEC, O_PLOSS,
     O_PMECH, O_TLIM, P_ACT_MODEL, P_BETA0, P_BETA1, P_BETA2, P_DT_PWM, P_FLUX, P_GEAR, P_IMAX,
     P_ITRIP, P_KI_I_D, P_KI_I_Q, P_KP_I, P_LD, P_LQ, P_POLES, P_RPH, P_TAMB, P_TAU_TH, P_TDERATE,
     P_TMAX, P_TRACK_BW, P_VDC, P_VUTIL,
@@ -395,6 +397,7 @@ def _pmsm_step(p, act, i, ref, omega_e, dt):
         act[i, A_TEMP] += h * (p_cu * rth - (act[i, A_TEMP] - p[P_TAMB])) / p[P_TAU_TH]
         if controlled and (sqm > itrip2 or sq1 > itrip2):
             act[i, A_TRIPPED] = 1.0           # over-current: the inverter falls to its fail-safe
+            act[i, A_TRIPS] += 1.0
     return acc_t / n, acc_pe / n, acc_loss / n
 
 

@@ -42,7 +42,8 @@ A_MODE = 6                   # inverter mode (INV_*), set by the plant from faul
 A_STUCK = 7                  # the torque reference a stuck inverter holds [N m]
 A_FAIL_SAFE = 8              # this corner's configured fail-safe (INV_SHORT or INV_OPEN)
 A_TRIPPED = 9                # 1 while an over-current trip holds the inverter in its fail-safe
-N_ACT = 10
+A_TRIPS = 10                 # over-current trips since the start (a trip and its restart can fall in one step)
+N_ACT = 11
 
 ACT_NONE, ACT_PMSM, ACT_FIRST_ORDER = 0, 1, 2
 
