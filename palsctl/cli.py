@@ -366,7 +366,8 @@ def build_parser() -> argparse.ArgumentParser:
     ex.set_defaults(func=cmd_export)
     mon = _tool(sub, "monitor", "live terminal dashboard of a running daemon (zenoh)", cmd_monitor)
     mon.add_argument("--seconds", type=_positive, help="run this long (default: until Ctrl-C)")
-    mon.add_argument("--once", action="store_true", help="collect for --seconds (default 1) and print one snapshot")
+    mon.add_argument("--once", action="store_true", help="print one snapshot as soon as the daemon's status and "
+                     "telemetry have come, waiting at most --seconds")
     fx = _tool(sub, "foxglove", "bridge pals/<vid>/** to Foxglove's WebSocket protocol (foxglove-sdk)",
                cmd_foxglove)
     fx.add_argument("--host", default="127.0.0.1", help="address to serve on")

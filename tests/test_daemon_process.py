@@ -47,19 +47,56 @@ def test_sd_notify_ready_watchdog_stopping(tmp_path):
     finally:
         proc.kill()
         sock.close()
-    assert msgs[0][1].startswith("READY=1")
-    pings = [t for t, m in msgs if m == "WATCHDOG=1"]
+    states = [m for _, m in msgs]
+    assert states[0].startswith("READY=1")
+    assert states.count("WATCHDOG=1") >= 10
+    assert "STOPPING=1" in states[-1]
+    # the ping interval, in the loop's own time: test_the_loop_pings_the_watchdog_every_half_period
+
+
+class LoopClock:
+    """The daemon's clock (its module's ``time``) for a test: ``sleep`` advances
+    it, nothing else does, so every period takes exactly its length and the
+    loop's timing is the same on any machine."""
+
+    def __init__(self):
+        self.now = 1000.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += max(0.0, seconds)
+
+
+def test_the_loop_pings_the_watchdog_every_half_period(monkeypatch):
+    """WATCHDOG_USEC = 200 ms: over 1 s of the loop's time (500 cycles at 500 Hz)
+    the loop pings 9-10 times, each 100 ms (+ at most one period) after the last:
+    at most every half watchdog period, never slower."""
+    from palsctl.runtime import daemon as daemon_module
+    clock = LoopClock()
+    monkeypatch.setattr(daemon_module, "time", clock)
+    monkeypatch.setenv("WATCHDOG_USEC", "200000")
+    monkeypatch.delenv("WATCHDOG_PID", raising=False)
+    cfg = parse({"telemetry": {"enabled": False}, "bus": {"channel": "wd-interval"}, "loop": {"freeze_gc": False}})
+    notifier = RecordingNotifier(clock.monotonic)
+    d = Daemon(cfg, notifier=notifier)
+    start = clock.now
+    d.run(max_cycles=500)
+    period = 1.0 / cfg.loop.rate_hz
+    pings = [start] + [t for t, m in notifier.sent if m == "WATCHDOG=1"]
     gaps = [b - a for a, b in zip(pings, pings[1:])]
-    assert len(pings) >= 10
-    assert sorted(gaps)[len(gaps) // 2] <= 0.1 + 0.02, "median ping interval <= half the 200 ms watchdog"
+    assert 9 <= len(gaps) <= 10 and d.watchdog_pings == len(gaps)
+    assert all(0.1 - 1e-9 <= g <= 0.1 + period + 1e-9 for g in gaps), gaps
 
 
 class RecordingNotifier:
-    def __init__(self):
+    def __init__(self, clock=time.monotonic):
         self.sent = []
+        self.clock = clock
 
     def notify(self, state):
-        self.sent.append((time.monotonic(), state))
+        self.sent.append((self.clock(), state))
         return True
 
     def close(self):

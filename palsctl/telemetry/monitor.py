@@ -25,6 +25,7 @@ from rich.text import Text
 
 from ..control.feedforward import actuator_ratings
 from ..contract import contract
+from .recorder import EXPECTED as DAEMON_TOPICS     # what the daemon always publishes: a whole snapshot
 
 DEG = 180.0 / math.pi
 PEAK = max(actuator_ratings().peak)   # [N m] bar full scale: the actuators' peak torque (the calibration's)
@@ -42,6 +43,7 @@ class MonitorState:
         self.history = {k: deque(maxlen=HISTORY) for k in ("roll", "ay", *CORNERS)}
         self.alive: bool | None = None        # None: no liveliness news yet
         self.gone_at: float | None = None
+        self.complete = threading.Event()     # set once every one of the daemon's topics has a sample
 
     def on_sample(self, sample) -> None:
         key = str(sample.key_expr).split("/", 2)[-1]
@@ -55,6 +57,8 @@ class MonitorState:
                 return
             self.latest[key] = payload
             self.stamp[key] = time.monotonic()
+            if not self.complete.is_set() and all(k in self.latest for k in DAEMON_TOPICS):
+                self.complete.set()
             if key == "telemetry/estimate":
                 self.history["roll"].append(payload.get("roll"))
                 self.history["ay"].append(payload.get("ay_meas"))
@@ -169,14 +173,19 @@ def _range(values, scale: float, unit: str) -> str:
     return f"{min(vals):+.2f} .. {max(vals):+.2f} {unit} over {len(vals)} samples" if vals else ""
 
 
+ONCE_BOUND_S = 3.0     # [s] --once without --seconds: the longest wait for a whole snapshot
+
+
 def run(session, vehicle_id: str, seconds: float | None = None, once: bool = False, console=None) -> MonitorState:
-    """Subscribe on ``session`` (closed on return) and draw until ``seconds`` pass or Ctrl-C."""
+    """Subscribe on ``session`` (closed on return) and draw until ``seconds`` pass or
+    Ctrl-C; ``once``: print one snapshot as soon as every topic of the daemon has
+    a sample, or what has come after ``seconds`` (default ``ONCE_BOUND_S``)."""
     state = MonitorState()
     subs = [session.declare_subscriber(f"pals/{vehicle_id}/**", state.on_sample),
             session.liveliness().declare_subscriber(f"pals/{vehicle_id}/alive/palsctl", state.on_alive, history=True)]
     try:
         if once:
-            time.sleep(seconds or 1.0)
+            state.complete.wait(seconds or ONCE_BOUND_S)
             from rich.console import Console
             (console or Console()).print(render(state, vehicle_id))
             return state
