@@ -20,9 +20,11 @@ but its degradation ladder does (the virtual anti-roll bar, a lost corner's
 re-allocation; without one a lost corner is FAULT, zero torque on all four), so
 a PID run without it would not be the daemon's. The batch plant reports no
 actuator health, so ``Actuator_Health`` goes out as "no fault" at its cycle
-time (winding temperature 25 degC, not modelled here). ``withheld`` maps a
-message to the time [s] from which it is no longer delivered (a lost sensor:
-the degradation ladder's studies and tests). ``reports``
+time (winding temperature 25 degC, not modelled here), the drive's over-current
+trips included: the bench node reports those (OVERCURRENT), so where a drive
+trips (the 55 mph fishhook) the bench's daemon loses corners the batch's keeps.
+``withheld`` maps a message to the time [s] from which it is no longer
+delivered (a lost sensor: the degradation ladder's studies and tests). ``reports``
 maps a corner to (time [s], Actuator_Health fault bits) the actuator reports
 from then on (an OVERCURRENT or SENSOR report: the fault tables' studies and
 tests; lost corners are re-allocated through the calibration).
