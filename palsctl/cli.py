@@ -32,24 +32,22 @@ START = time.monotonic()        # "nothing answers within 3 s" counts from here,
 from .errors import ConfigError, NoPeerError, PalsError
 
 
-def _bitrate(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer [bit/s]") from None
-    if not 10_000 <= v <= 1_000_000:
-        raise argparse.ArgumentTypeError(f"{v} outside [10000, 1000000] bit/s (classic CAN)")
-    return v
+def _int_in(lo: int, hi: int, what: str, unit: str = ""):
+    """An argparse type: an integer in [``lo``, ``hi``]; ``what`` is what a
+    non-integer is not ("a port number"), ``unit`` follows the range in the error."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{v} outside [{lo}, {hi}]{unit}")
+        return v
+    return parse
 
 
-def _port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"{v} outside [0, 65535]")
-    return v
+_bitrate = _int_in(10_000, 1_000_000, "an integer [bit/s]", " bit/s (classic CAN)")
+_port = _int_in(0, 65535, "a port number")
 
 
 def _mcap_file(text: str) -> str:
@@ -368,7 +366,8 @@ def build_parser() -> argparse.ArgumentParser:
     ex.set_defaults(func=cmd_export)
     mon = _tool(sub, "monitor", "live terminal dashboard of a running daemon (zenoh)", cmd_monitor)
     mon.add_argument("--seconds", type=_positive, help="run this long (default: until Ctrl-C)")
-    mon.add_argument("--once", action="store_true", help="collect for --seconds (default 1) and print one snapshot")
+    mon.add_argument("--once", action="store_true", help="print one snapshot as soon as the daemon's status and "
+                     "telemetry have come, waiting at most --seconds")
     fx = _tool(sub, "foxglove", "bridge pals/<vid>/** to Foxglove's WebSocket protocol (foxglove-sdk)",
                cmd_foxglove)
     fx.add_argument("--host", default="127.0.0.1", help="address to serve on")
