@@ -40,6 +40,9 @@ KINDS = ("stuck", "open", "inverter-open", "inverter-short", "reported", "silent
 MANOEUVRES = ("step-steer", "fishhook-45", "fishhook-55")
 ONSET = 1.3                   # [s] fault onset: 0.3 s after both manoeuvres start steering (t_start 1.0 s)
 SCHEME = "FF-PID-non"
+# the kinds whose loss the controller infers (late): their oracle twin knows it at the onset
+ORACLE_KINDS = tuple(k for k in KINDS if k != "reported")
+SHORTFALL = 0.05              # the delivered roll moment this far short of the law's is "not met"
 _FRONT = load_vehicle("pals").front
 # [N m] the step steer's torque-limit sweep: from the front actuators' continuous
 # rating to their peak (suv.toml)
@@ -60,6 +63,9 @@ def cases() -> list:
         for corner in CORNERS:
             for kind in KINDS:
                 out.append(Case(_key(man, f"{corner}/{kind}"), "fault", man, (("corner", corner), ("kind", kind))))
+                if kind in ORACLE_KINDS:
+                    out.append(Case(_key(man, f"{corner}/{kind}/oracle"), "fault", man,
+                                    (("corner", corner), ("kind", kind), ("oracle", True))))
     for lim in LIMITS:
         out.append(Case(_key("step-steer", f"limit/{lim:g}"), "fault", "step-steer", limit=lim))
     return out
@@ -87,25 +93,56 @@ def _setup(corner: str | None, kind: str | None):
 class _Watched:
     """The daemon's control step (``BatchController``) as the plant drives it,
     noting when the first corner was lost; for a silent corner the measured
-    torque the controller sees is frozen at its onset value."""
+    torque the controller sees is frozen at its onset value. After a loss it
+    notes, per cycle, the roll moment [N m] the law asked for, the one the
+    corners gave (the healthy ones' gated commands, the lost one's measured
+    torque: ``control.allocation.body_loads``) and whether a healthy corner had
+    room left in the roll direction.
 
-    def __init__(self, controller, corner: str | None, silent: bool):
+    ``oracle`` (a study device, not shipped): the corner is known lost at the
+    onset, with its true torque (the measurement never frozen) -- the best the
+    re-allocation can do, whatever the corner health's detection time."""
+
+    def __init__(self, controller, corner: str | None, silent: bool, oracle: bool = False):
         self.c = controller
-        self.field = f"meas_torque_{corner.lower()}" if silent else None
+        self.corner = None if corner is None else CORNERS.index(corner)
+        self.field = f"meas_torque_{corner.lower()}" if silent and not oracle else None
+        self.oracle = oracle
         self.frozen = None
         self.lost_at = None
         self.lost = {}
+        self.lost_torque = {}   # corner -> its measured torque [N m] when it was lost
+        self.roll = []          # (t, law's roll moment, delivered roll moment, a healthy corner had room)
 
     def update(self, m, t):
         if self.field is not None and t >= ONSET:
             if self.frozen is None:
                 self.frozen = getattr(m, self.field)
             m = m._replace(**{self.field: self.frozen})
+        step = self.c.step
+        if self.oracle and t >= ONSET and self.corner not in step.supervisor.corners.lost:
+            step.supervisor.corners.lost[self.corner] = "known at the onset (oracle)"
         q = self.c.update(m, t)
-        lost = self.c.step.supervisor.corners.lost
+        lost = step.supervisor.corners.lost
         if lost and self.lost_at is None:
             self.lost_at, self.lost = t, dict(lost)
+            self.lost_torque = {i: getattr(m, f"meas_torque_{CORNERS[i].lower()}") for i in lost}
+        if lost and step.output is not None:
+            self._note_roll(t, m, step, lost)
         return q
+
+    def _note_roll(self, t, m, step, lost) -> None:
+        from palsctl.control.allocation import body_loads
+        heights = (m.height_fl, m.height_fr, m.height_rl, m.height_rr)
+        meas = (m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr)
+        gave = tuple(meas[i] if i in lost else step.torque[i] for i in range(4))
+        want = body_loads(step.facts, heights, step.output.total)[1]
+        got = body_loads(step.facts, heights, gave)[1]
+        f = step.facts
+        arm = (f.track_front, -f.track_front, f.track_rear, -f.track_rear)
+        room = any(math.copysign(1.0, arm[i] * want) * step.torque[i] < step.limits.torque[i] - 0.5
+                   for i in range(4) if i not in lost)
+        self.roll.append((t, want, got, room))
 
 
 def run_case(case) -> dict:
@@ -116,7 +153,7 @@ def run_case(case) -> dict:
     from . import actuator_audit
     from .runs import study_controller
     opts = dict(case.options)
-    corner, kind = opts.get("corner"), opts.get("kind")
+    corner, kind, oracle = opts.get("corner"), opts.get("kind"), opts.get("oracle", False)
     passive = case.key.endswith("/passive")
     setup, report = _setup(corner, kind)
     watched = None
@@ -124,7 +161,7 @@ def run_case(case) -> dict:
         c = study_controller("FF_PID", limit=case.limit)
         if report:
             c.reports[corner] = (ONSET, report)
-        watched = _Watched(c, corner, kind == "silent")
+        watched = _Watched(c, corner, kind == "silent", oracle)
     out = {"case": case, "lost_at": None, "lost": {}, "saturated": None}
     try:
         r = simulate(load_vehicle("passive" if passive else "pals"), _manoeuvre(case.manoeuvre), watched,
@@ -139,8 +176,11 @@ def run_case(case) -> dict:
                 "roll": r["roll"], "outcome": classify_result(r)})
     if not passive:
         out["actuator"] = actuator_audit.record(r)
+    spin = out["outcome"].spin_out
+    out["roll_before_spin"] = float(np.max(np.abs(r["roll"][r.t <= spin]), initial=0.0) * DEG) if spin else None
     if watched is not None:
-        out.update(lost_at=watched.lost_at, lost=watched.lost)
+        out.update(lost_at=watched.lost_at, lost=watched.lost, unmet=_unmet(watched.roll, spin),
+                   lost_torque=watched.lost_torque, limit=c.step.limits.torque[watched.corner or 0])
     if watched is not None and watched.lost_at is not None:
         # share of the time after the loss that every healthy corner was commanded at its limit
         cmd, lim = np.abs(r.corners("t_cmd")), c.step.limits.torque
@@ -149,6 +189,22 @@ def run_case(case) -> dict:
         at_limit = np.all([cmd[after, i] >= lim[i] - 0.5 for i in healthy], axis=0)
         out["saturated"] = float(np.mean(at_limit)) if at_limit.size else None
     return out
+
+
+def _unmet(roll: list, spin: float | None) -> dict | None:
+    """Of the cycles after the loss (up to the spin-out, if any): the share
+    where the corners gave the law's roll moment short by more than
+    ``SHORTFALL``, and the share where that was so while a healthy corner had
+    room left in the roll direction (control, not physics, the limit); the
+    largest shortfall [N m]."""
+    rows = [(want, got, room) for t, want, got, room in roll if spin is None or t <= spin]
+    if not rows:
+        return None
+    short = [abs(want) - got * math.copysign(1.0, want) for want, got, _ in rows]
+    unmet = [s > SHORTFALL * abs(w) and s > 1.0 for s, (w, _, _) in zip(short, rows)]
+    return {"unmet": sum(unmet) / len(rows),
+            "unused": sum(u and room for u, (_, _, room) in zip(unmet, rows)) / len(rows),
+            "largest": max(short)}
 
 
 def _row(r: dict) -> dict:
@@ -161,8 +217,22 @@ def _lift(row) -> str:
     return "none" if not lifts else f"{sum(b - a for a, b in lifts):.2f} s"
 
 
+def _facts():
+    from palsctl.control.feedforward import default_calibration_path, load_calibration
+    return load_calibration(default_calibration_path(), "pals-suv").facts
+
+
+def _capacity(f, corner: int, stuck: float, lim: float) -> float:
+    """[N m] the roll moment the three corners beside ``corner`` give at
+    ``lim`` each, through beta at design height, less ``stuck`` [N m] of the
+    lost corner's torque against them."""
+    arm = (f.track_front, f.track_front, f.track_rear, f.track_rear)
+    return f.beta(0.0) * (lim * sum(arm[i] / 2.0 for i in range(4) if i != corner) - abs(stuck) * arm[corner] / 2.0)
+
+
 def report_lines(res: dict) -> list[str]:
-    """The report's section: the fault tables and the torque-limit sweep."""
+    """The report's section: the fault tables, why each case worse than the
+    passive car is so (in numbers), and the torque-limit sweep."""
     from .report import outcome
     if _key("step-steer", "passive") not in res:
         return []
@@ -174,11 +244,19 @@ def report_lines(res: dict) -> list[str]:
          "unreported; `reported` (OVERCURRENT on Actuator_Health, default fail-safe); `silent` (no commands "
          "reach it, its measured torque frozen). 'lost at': when the controller took the corner out (never: "
          "it ran the four-corner law throughout). Wheel lift: total time with two wheels or a tip-up off the "
-         "ground. 'vs passive': roll peak minus the passive car's."]
+         "ground. 'vs passive': roll peak minus the passive car's. 'before spin-out': the roll peak up to the "
+         "spin-out, if the car spun. 'oracle': the same fault known to the allocator at its onset with the "
+         "corner's true torque (a study device, not shipped: the best the re-allocation does whatever the "
+         "detection time). 'unmet / room': the share of the cycles after the loss (up to the spin-out) the "
+         f"corners gave the law's roll moment more than {100 * SHORTFALL:g} % short, and of those with a healthy "
+         "corner's room left in the roll direction (the allocation's choice, not the limits)."]
+    f = _facts()
     for man in MANOEUVRES:
         p = _row(res[_key(man, "passive")])
-        L += ["", f"### {man}", "", "| case | roll peak [deg] | vs passive [deg] | wheel lift | outcome | "
-              "lost at [s] (why) |", "|---|---|---|---|---|---|"]
+        pp = res[_key(man, "passive")]
+        L += ["", f"### {man}", "", "| case | roll peak [deg] | vs passive [deg] | before spin-out [deg] | "
+              "oracle [deg] | unmet / room [%] | wheel lift | outcome | lost at [s] (why) |",
+              "|---|---|---|---|---|---|---|---|---|"]
         worse, diverged = [], []
         for what in ["passive", "healthy"] + [f"{c}/{k}" for c in CORNERS for k in KINDS]:
             r = res[_key(man, what)]
@@ -186,29 +264,66 @@ def report_lines(res: dict) -> list[str]:
             lost = ("-" if what == "passive" else "never" if r.get("lost_at") is None else
                     f"{r['lost_at']:.2f} (" + "; ".join(f"{CORNERS[i]} {why}" for i, why in r["lost"].items()) + ")")
             d = row["roll_peak"] - p["roll_peak"]
+            o = res.get(_key(man, f"{what}/oracle"))
+            um = r.get("unmet")
             if what not in ("passive", "healthy") and r.get("diverged_at") is not None:
                 diverged.append(what)
             elif what not in ("passive", "healthy") and d > 0.0:
-                worse.append((what, d, r.get("saturated")))
-            L.append(f"| {what} | {row['roll_peak']:.2f} | {d:+.2f} | {_lift(row)} | {outcome(row)} | {lost} |")
-        L += ["", f"Worse than passive: {len(worse)} of {len(CORNERS) * len(KINDS)}"
-              + (" (" + ", ".join(f"{w} {d:+.2f} deg" + (f": the other corners all at their limit {100 * sat:.0f} % "
-                                                           "of the time after the loss" if sat is not None else "")
-                                  for w, d, sat in worse) + ")." if worse else ".")]
+                worse.append((what, d, r, o))
+            pre = f"{r['roll_before_spin']:.2f}" if r.get("roll_before_spin") is not None else "-"
+            L.append(f"| {what} | {row['roll_peak']:.2f} | {d:+.2f} | {pre} | "
+                     f"{_row(o)['roll_peak']:.2f} | " if o is not None else
+                     f"| {what} | {row['roll_peak']:.2f} | {d:+.2f} | {pre} | - | ")
+            L[-1] += (f"{100 * um['unmet']:.0f} / {100 * um['unused']:.0f} | " if um else "- | ") + \
+                f"{_lift(row)} | {outcome(row)} | {lost} |"
+        L += ["", f"Worse than passive: {len(worse)} of {len(CORNERS) * len(KINDS)}" + ("." if not worse else ":"), ""]
+        L += [f"* {_why(f, man, what, d, r, o, pp)}" for what, d, r, o in worse]
         if diverged:
             L += ["", f"The plant diverged in {len(diverged)} ({', '.join(diverged)}): no figure to judge."]
     L += _limit_lines(res)
     return L
 
 
+def _why(f, man: str, what: str, d: float, r: dict, o: dict | None, passive: dict) -> str:
+    """Why one case is worse than the passive car, in numbers: a spinning car's
+    roll, the detection time, or the three corners' roll-moment capacity."""
+    p_peak = _row(passive)["roll_peak"]
+    p_pre = passive.get("roll_before_spin") or p_peak
+    out = f"{what} {d:+.2f} deg: "
+    pre = r.get("roll_before_spin")
+    if pre is not None and pre <= p_pre:
+        return out + (f"a spinning car's roll: up to its spin-out at {r['outcome'].spin_out:.2f} s the roll peak was "
+                      f"{pre:.2f} deg, the passive car's {p_pre:.2f} deg (up to its own"
+                      + (f" at {passive['outcome'].spin_out:.2f} s)" if passive['outcome'].spin_out else ")")
+                      + "; the peak comes later, with the car off its heading.")
+    corner = CORNERS.index(what.split("/")[0])
+    if o is not None and _row(o)["roll_peak"] <= p_peak:
+        return out + (f"the detection time: lost at {r['lost_at']:.2f} s, {1000 * (r['lost_at'] - ONSET):.0f} ms "
+                      f"after the onset; known at the onset (oracle) the same fault gives "
+                      f"{_row(o)['roll_peak']:.2f} deg, below the passive car's.")
+    lim = r["limit"]
+    stuck = r["lost_torque"].get(corner, 0.0) if what.endswith("/stuck") else 0.0
+    three, four = _capacity(f, corner, stuck, lim), _capacity(f, -1, 0.0, lim)
+    roll = math.radians(p_peak)
+    bars = (f.anti_roll_bar_front + f.anti_roll_bar_rear) * math.sin(roll)
+    um = r.get("unmet") or {}
+    return out + (("the oracle (the fault known at the onset) gives "
+                   f"{_row(o)['roll_peak']:.2f} deg: the detection time is not the limit; " if o is not None else "")
+                  + f"the corners gave the law's roll moment short in {100 * um.get('unmet', 0.0):.0f} % of the "
+                  f"cycles after the loss, with a healthy corner's room left in {100 * um.get('unused', 0.0):.0f} %; "
+                  f"the three corners at {lim:g} N m give {three:.0f} N m of roll moment through beta at design height"
+                  + (f" (the stuck one's {abs(stuck):.0f} N m against them)" if stuck else "")
+                  + f" against the {bars:.0f} N m the passive car's bars carry at its {p_peak:.2f} deg peak "
+                  f"(four corners: {four:.0f} N m): {100 * (1 - three / bars):.0f} % short, physics.")
+
+
 def _limit_lines(res: dict) -> list[str]:
     """The step steer's torque-limit sweep against the passive car."""
-    from palsctl.control.feedforward import default_calibration_path, load_calibration
     p = _row(res[_key("step-steer", "passive")])
     peaks = {lim: _row(res[_key("step-steer", f"limit/{lim:g}")])["roll_peak"] for lim in LIMITS}
     enough = next((lim for lim in LIMITS if peaks[lim] <= p["roll_peak"]), None)
     # the torque per corner that rebuilds the passive car's bars at the passive car's roll peak
-    f = load_calibration(default_calibration_path(), "pals-suv").facts
+    f = _facts()
     roll = math.radians(p["roll_peak"])
     need = [f.anti_roll_bar_front * math.sin(roll) / f.track_front / f.beta(0.0),
             f.anti_roll_bar_rear * math.sin(roll) / f.track_rear / f.beta(0.0)]
