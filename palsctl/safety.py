@@ -60,15 +60,22 @@ moved: a live current-based estimate always carries noise; a reading pinned at
 the DBC's full scale is saturated, not frozen), or when its
 measured torque lies more than ``DISAGREE_NM`` outside the envelope of the
 commands of the last ``ENVELOPE_FRAMES`` frames (the measurement's latency)
-for ``DISAGREE_S`` (a stuck or open actuator, an inverter in its fail-safe,
-none reported). Measured torque beyond the command in its own direction
-(overshoot, bounded by the drive's current limit) and short of it while the
-drive reports OVERTEMP (derating) are not disagreement; all four disagreeing at
-once is a suspect measurement, not four lost corners. A lost corner's command
+for ``DISAGREE_S``, or sooner once its excess beyond ``DISAGREE_NM``
+integrates to ``DISAGREE_IMPULSE`` (a stuck or open actuator, an inverter in
+its fail-safe, none reported: a corner stuck against a reversed command is
+~500 N m off and found in ~60 ms instead of 100 ms). Measured torque beyond the command in its own
+direction (overshoot, bounded by the drive's current limit) is not
+disagreement; all four disagreeing at once is a suspect measurement, not four
+lost corners. Short of the envelope in the command's direction while still
+giving at least ``DISAGREE_NM`` (or any shortfall while the drive reports
+OVERTEMP) for ``DISAGREE_S`` is a derated corner, not a lost one: it stays in
+with its limit at the most it gave meanwhile (``CornerMonitor.derated``, an
+event, DEGRADED) and the allocation gives the others the rest; it is judged
+against that limit from then on. A lost corner's command
 goes to zero and the running law's roll and pitch moments are re-allocated to
 the others (``control.allocation``): DEGRADED, ACTUATOR_FAULT, the corner on
-Controller_Status.LostCorners and an event. It stays lost until a mode request
-re-arms it (a fault still there loses it again at once).
+Controller_Status.LostCorners and an event. It stays lost (or derated) until a
+mode request re-arms it (a fault still there loses it again at once).
 * STOPPING: the daemon's shutdown ramp-out (``runtime.daemon``), on the bus.
 
 Deny by default: a watched message missing from the health report counts as
@@ -115,6 +122,10 @@ CORNERS = _C.corners
 # (and overshoot to 455 N m, the plant's unbounded-torque defect of the physical-actuator issue).
 DISAGREE_NM = 50.0        # [N m] outside the command envelope: far above noise (0.3 N m) and lag
 DISAGREE_S = 0.1          # [s] for this long: ten Actuator_Status frames, twice the wheel-lift transients
+DISAGREE_IMPULSE = 25.0   # [N m s] or sooner, once the excess beyond DISAGREE_NM integrates to this (a corner
+                          # stuck against a reversed command, ~500 N m off: in ~60 ms). Measured (the fault table's
+                          # fishhooks): the healthy car's largest 1.7 N m s; a healthy drive beside a stuck one, the
+                          # rocker driven past what it can follow, up to 16.8 N m s in a disagreement under 100 ms
 ENVELOPE_FRAMES = 10      # the commands of the last 20 ms: Actuator_Status's 10 ms period and the drive's lag
 SILENT_FRAMES = 10        # Actuator_Status frames (100 ms) with a corner's value frozen: it stopped answering
 MEAS_FULL_SCALE = _C.ranges["Actuator_Status"][f"MeasTorque{CORNERS[0]}"][1]   # [N m] a reading pinned here is
@@ -159,8 +170,12 @@ class CornerMonitor:
     the control step passes the per-corner reports and notes every command."""
 
     lost: dict = field(default_factory=dict)             # corner index -> reason
+    derated: dict = field(default_factory=dict)          # corner index -> the torque [N m] it still gives
     _commands: list = field(default_factory=list)        # the last ENVELOPE_FRAMES gated commands
     _since: list = field(default_factory=lambda: [None] * 4)     # disagreement start per corner [s]
+    _excess: list = field(default_factory=lambda: [0.0] * 4)     # its excess beyond DISAGREE_NM, integrated [N m s]
+    _short: list = field(default_factory=lambda: [0.0] * 4)      # the most a short corner gave meanwhile [N m]
+    _last_t: float | None = None                                 # time of the last judged Actuator_Status [s]
     _frozen: list = field(default_factory=lambda: [0] * 4)       # frames in a row with the value unchanged
     _last_meas: tuple | None = None
 
@@ -175,8 +190,15 @@ class CornerMonitor:
 
     def rearm(self) -> None:
         self.lost = {}
+        self.derated = {}
         self._since = [None] * 4
+        self._excess = [0.0] * 4
+        self._short = [0.0] * 4
         self._frozen = [0] * 4
+
+    def limits(self, limits) -> tuple:
+        """The per-corner torque limits [N m] with each derated corner's at what it still gives."""
+        return tuple(min(lim, self.derated.get(i, lim)) for i, lim in enumerate(limits))
 
     def update(self, t: float, faults, measured, measured_new: bool) -> list:
         """``faults``: the four corners' Actuator_Health bits (None: report not
@@ -199,35 +221,55 @@ class CornerMonitor:
                     if self._frozen[i] >= SILENT_FRAMES and i not in self.lost:
                         events.append(self._lose(t, i, f"stopped answering: measured torque frozen at "
                                                        f"{measured[i]:.1f} N m for {self._frozen[i]} frames"))
-        off = [self._outside(i, measured[i], faults[i] if faults is not None else 0) for i in range(4)]
-        if all(d > DISAGREE_NM for d in off):           # a suspect measurement, not four lost corners
+        frame, self._last_t = (t - self._last_t if self._last_t is not None else 0.0), t
+        judged = [self._outside(i, measured[i], faults[i] if faults is not None else 0) for i in range(4)]
+        if all(d > DISAGREE_NM for d, _ in judged):     # a suspect measurement, not four lost corners
             self._since = [None] * 4
+            self._excess = [0.0] * 4
             return events
-        for i, d in enumerate(off):
+        for i, (d, short) in enumerate(judged):
             if d <= DISAGREE_NM:
-                self._since[i] = None
-            elif self._since[i] is None:
-                self._since[i] = t
-            elif t - self._since[i] >= DISAGREE_S and i not in self.lost:
-                lo, hi = min(c[i] for c in self._commands), max(c[i] for c in self._commands)
-                events.append(self._lose(t, i, f"measured {measured[i]:.0f} N m against commands "
-                                               f"{lo:.0f}..{hi:.0f} N m for {1000 * (t - self._since[i]):.0f} ms"))
+                self._since[i], self._excess[i] = None, 0.0
+                continue
+            if self._since[i] is None:
+                self._since[i], self._excess[i], self._short[i] = t, 0.0, 0.0
+            else:
+                self._excess[i] += (d - DISAGREE_NM) * frame
+            if short:
+                self._short[i] = max(self._short[i], abs(measured[i]))
+            long_enough = t - self._since[i] >= DISAGREE_S
+            if i in self.lost or not (long_enough or (self._excess[i] >= DISAGREE_IMPULSE and not short)):
+                continue
+            lo, hi = min(c[i] for c in self._commands), max(c[i] for c in self._commands)
+            what = (f"measured {measured[i]:.0f} N m against commands {lo:.0f}..{hi:.0f} N m for "
+                    f"{1000 * (t - self._since[i]):.0f} ms ({self._excess[i]:.1f} N m s beyond {DISAGREE_NM:g} N m)")
+            if short:        # it still pushes our way, only less: it keeps its share at what it gives
+                self.derated[i] = min(self.derated.get(i, math.inf), self._short[i])
+                self._since[i], self._excess[i] = None, 0.0
+                events.append(Event(t, "warning", f"corner {CORNERS[i]} derated to {self.derated[i]:.0f} N m: "
+                                                  f"{what}; the others take the rest", "corner"))
+            else:
+                events.append(self._lose(t, i, what))
         return events
 
-    def _outside(self, i: int, meas: float, bits: int) -> float:
-        """How far [N m] corner i's measured torque lies outside its command
-        envelope, overshoot (and, derating, shortfall) in the command's direction not counted."""
+    def _outside(self, i: int, meas: float, bits: int) -> tuple[float, bool]:
+        """(how far [N m] corner i's measured torque lies outside its command
+        envelope, overshoot in the command's direction not counted; whether it
+        is a derated corner's shortfall: short of the envelope in the command's
+        direction by at least ``DISAGREE_NM`` of torque given, or any shortfall
+        while the drive reports OVERTEMP)."""
         if bits & TIMED_OUT:
-            return 0.0
-        cmds = [c[i] for c in self._commands]
+            return 0.0, False
+        cap = self.derated.get(i, math.inf)             # a derated corner is judged against what it gives
+        cmds = [min(cap, max(-cap, c[i])) for c in self._commands]
         lo, hi = min(cmds), max(cmds)
         if lo <= meas <= hi:
-            return 0.0
+            return 0.0, False
         if (lo >= 0.0 and meas > hi) or (hi <= 0.0 and meas < lo):
-            return 0.0                                   # overshoot in the command's direction
-        if bits & DERATING and ((lo >= 0.0 and 0.0 <= meas < lo) or (hi <= 0.0 and hi < meas <= 0.0)):
-            return 0.0                                   # a derating drive gives less, never the other way
-        return max(meas - hi, lo - meas)
+            return 0.0, False                            # overshoot in the command's direction
+        given = meas if lo > 0.0 else -meas if hi < 0.0 else -1.0     # torque our way, short of the envelope
+        short = given >= DISAGREE_NM or (given >= 0.0 and bool(bits & DERATING))
+        return max(meas - hi, lo - meas), short
 
     def _lose(self, t: float, i: int, reason: str) -> Event:
         self.lost[i] = reason
@@ -279,9 +321,11 @@ class Supervisor:
                                                   + ", ".join(sorted(self.latched)), "latch"))
             self.latched = {}
             self._trips = {}
-        if self.corners.lost:
-            self._pending.append(Event(t, "info", f"lost corners re-armed by a mode request from {source}: "
-                                                  + ", ".join(CORNERS[i] for i in sorted(self.corners.lost)),
+        if self.corners.lost or self.corners.derated:
+            self._pending.append(Event(t, "info", f"lost and derated corners re-armed by a mode request from "
+                                                  f"{source}: " + ", ".join(
+                                                      CORNERS[i] for i in sorted({*self.corners.lost,
+                                                                                  *self.corners.derated})),
                                        "corner"))
             self.corners.rearm()
         if mode == self.requested and self.state != State.FAULT:
@@ -371,7 +415,8 @@ class Supervisor:
         self._choose_rung(t, lost, nothing)
         if self.latched:
             faults.add("LATCHED")
-        degrade = bool(actuator_faults & ACTUATOR_DEGRADE) or not DEGRADE_FAULTS.isdisjoint(faults) or n_lost
+        degrade = (bool(actuator_faults & ACTUATOR_DEGRADE) or not DEGRADE_FAULTS.isdisjoint(faults) or n_lost
+                   or bool(self.corners.derated))
 
         if fatal and self.state != State.FAULT:
             self._to(State.FAULT, t, "corners lost: " + "; ".join(f"{CORNERS[i]} {r}"

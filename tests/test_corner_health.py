@@ -26,7 +26,8 @@ def _roll(q):
 class Car:
     """The lockstep rig with a plant whose measured torques follow the commands
     (+ a little noise, as a current-based estimate has) except the corners in
-    ``bad``: corner -> what its measurement reads (a value, or "frozen")."""
+    ``bad``: corner -> what its measurement reads (a value, "frozen", or a
+    function of its command, the noise added)."""
 
     def __init__(self, mode="FF_PID"):
         self.r = Rig(mode=mode)
@@ -41,7 +42,8 @@ class Car:
             meas = [v + (0.2 if r.k % 3 else -0.2) for v in q]
             for c, how in self.bad.items():
                 i = CORNERS.index(c)
-                meas[i] = self.frozen.setdefault(c, meas[i]) if how == "frozen" else how
+                meas[i] = (self.frozen.setdefault(c, meas[i]) if how == "frozen" else how(q[i]) + meas[i] - q[i] if callable(how)
+                           else how)
             r.step(LEFT._replace(meas_torque_fl=meas[0], meas_torque_fr=meas[1], meas_torque_rl=meas[2],
                                  meas_torque_rr=meas[3]))
 
@@ -156,5 +158,32 @@ def test_two_corners_left_run_three_lost_is_a_fault():
         r.plant.override["Actuator_Health"]["FaultFR"] = bits
         car.run(100)
         assert r.node.decision.state.name == "FAULT" and not any(r.node.torque)
+    finally:
+        r.close()
+
+
+def test_a_derated_corner_stays_in_at_what_it_gives_and_the_others_take_the_rest():
+    """FR gives at most 60 N m (a drive derating unreported, or a half-rated
+    actuator): after DISAGREE_S it is derated, not lost, and its command stays
+    within what it gives; the roll moment of the four keeps its sign; DEGRADED,
+    no corner lost, an event. A mode request re-arms it."""
+    car = Car()
+    r = car.r
+    try:
+        car.run(400)
+        before = r.node.torque
+        assert abs(before[1]) > 120.0, before                # the steady turn asks more than 60 N m of FR
+        car.bad = {"FR": lambda q: max(-60.0, min(60.0, q))}
+        car.run(100)
+        mon = r.node.supervisor.corners
+        assert not mon.lost and set(mon.derated) == {1} and 55.0 <= mon.derated[1] <= 61.0, mon.derated
+        after = r.node.torque
+        assert abs(after[1]) <= mon.derated[1] + 1e-9 and _roll(after) < 0, after
+        assert r.node.decision.state.name == "DEGRADED"
+        assert any("corner FR derated to" in e.message for e in r.node.events)
+        car.bad = {}
+        r.reader.port.send("Controller_Mode_Request", {"RequestedMode": CONTRACT.mode_values["FF_PID"]})
+        car.run(60)
+        assert not mon.derated and r.node.decision.state.name == "ACTIVE"
     finally:
         r.close()

@@ -35,12 +35,34 @@ front corner beside a lost one still pushes, at the price of some heave and
 pitch (which the pitch PID, still running, answers), because roll is the axis
 the anti-roll bars carried and the rollover margin depends on. The box is
 handled by an active set: solve for the free corners, pin the most violating
-one at its limit, repeat (at most four passes). Pure, SI units.
+one at its limit, repeat (at most four passes). A derated corner (``safety.
+CornerMonitor.derated``) is a healthy one with a smaller limit: with four in,
+the problem has one free direction, warp, and the torque penalty picks the
+least torque along it.
+
+Alternatives measured and not taken (the fault table, ``plant_sim.study.faults``,
+72 cases, FF-PID-non; worse-than-passive count 15 with these weights):
+
+* roll first, lexicographically (the roll moment met exactly up to the
+  healthy corners' reach ``sum |t_i/2 beta_i| limit_i``, then the least heave
+  and pitch): 14, but the 55 mph fishhook with FL reported 11.57 -> 16.26 deg,
+  RL stuck 8.20 -> 9.39 deg (newly worse than the passive 9.00), and the roll
+  before the spin-out worse in most fishhook cases (45 mph FL stuck 5.76 ->
+  7.22 deg, RL stuck 7.23 -> 7.74 deg): the heave and pitch it spends to meet
+  the roll cost more than the roll moment gains;
+* the law's own roll distribution kept (front and rear roll moments as two
+  rows, i.e. warp pinned to the law's): 13, but the step steer 6 -> 8 (FL open
+  4.92 -> 5.24 deg, RL open 4.23 -> 5.07 deg) and the 55 mph fishhook FR stuck
+  6.57 -> 12.76 deg: with a corner lost its axle cannot keep its share;
+* heavier heave and pitch (``HEAVE_LEVER`` 0.5, ``PITCH_WEIGHT`` 1): 22.
+
+Pure, SI units.
 """
 
 from __future__ import annotations
 
-HEAVE_LEVER = 0.25        # [m] heave residual weight: 1 N of heave counts like 0.25 N m of roll moment (assumed)
+HEAVE_LEVER = 0.25        # [m] heave residual weight: 1 N of heave counts like 0.25 N m of roll moment (assumed; of
+                          # those the fault table measured, the best: module doc)
 PITCH_WEIGHT = 0.5        # pitch moment residual weight against roll's 1 (assumed: roll first, see above)
 REGULARISATION = 1e-9     # relative torque penalty: a unique answer when a corner does not affect any row
 

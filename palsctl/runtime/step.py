@@ -204,7 +204,7 @@ class ControlStep:
             if d.mode in self.controllers:
                 self.output = self.controllers[d.mode].update(self._rung_inputs(d.mode, m, finite), t, accel)
                 new = self.output.total
-                if lost:
+                if lost or self.supervisor.corners.derated:
                     new = self._reallocate(new, m, lost, measured)
             w = self._fade
             self._proposed = new if w >= 1.0 else tuple(w * n + (1.0 - w) * o for n, o in zip(new, self._fade_from))
@@ -221,14 +221,15 @@ class ControlStep:
 
     def _reallocate(self, law, m, lost: dict, measured) -> tuple:
         """The running law's roll and pitch moments on the healthy corners
-        (``control.allocation``); a lost corner's command is zero and its torque
-        the measured one (a silent corner's: unknown, zero)."""
+        (``control.allocation``), a derated one within what it still gives; a
+        lost corner's command is zero and its torque the measured one (a silent
+        corner's: unknown, zero)."""
         heights = tuple(h if math.isfinite(h) else 0.0 for h in (m.height_fl, m.height_fr, m.height_rl, m.height_rr))
         have = [0.0] * 4
         for i, reason in lost.items():
             if measured is not None and math.isfinite(measured[i]) and not reason.startswith("stopped answering"):
                 have[i] = measured[i]
-        return allocate(self.facts, heights, law, set(lost), have, self.limits.torque)
+        return allocate(self.facts, heights, law, set(lost), have, self.supervisor.corners.limits(self.limits.torque))
 
     def _rung_inputs(self, rung: str, m, finite: bool):
         """The inputs for ``rung``'s law: the PID reads attitude and rates only, so
