@@ -13,12 +13,13 @@ from plant_sim.study.runs import Case, cases as study_cases, study_controller
 
 def test_every_corner_and_kind_in_every_manoeuvre_beside_passive_and_healthy():
     keys = [c.key for c in faults.cases()]
-    assert len(keys) == len(set(keys)) == 3 * (4 * (6 + 5) + 2) + len(faults.LIMITS)
+    assert len(keys) == len(set(keys)) == 3 * (4 * (6 + 5 + 1) + 2) + len(faults.LIMITS)
     for man in faults.MANOEUVRES:
         for what in ["passive", "healthy"] + [f"{c}/{k}" for c in faults.CORNERS for k in faults.KINDS]:
             assert f"fault/{man}/{what}" in keys
         for c in faults.CORNERS:                # the oracle twin of every kind the controller has to infer
             assert {f"fault/{man}/{c}/{k}/oracle" for k in faults.KINDS if k != "reported"} <= set(keys)
+            assert f"fault/{man}/{c}/stuck/evidence" in keys
     assert set(keys) <= {c.key for c in study_cases()}, "the study runs them (results/report.md)"
 
 

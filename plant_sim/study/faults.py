@@ -65,7 +65,10 @@ def cases() -> list:
                 out.append(Case(_key(man, f"{corner}/{kind}"), "fault", man, (("corner", corner), ("kind", kind))))
                 if kind in ORACLE_KINDS:
                     out.append(Case(_key(man, f"{corner}/{kind}/oracle"), "fault", man,
-                                    (("corner", corner), ("kind", kind), ("oracle", True))))
+                                    (("corner", corner), ("kind", kind), ("oracle", "onset"))))
+                if kind == "stuck":
+                    out.append(Case(_key(man, f"{corner}/{kind}/evidence"), "fault", man,
+                                    (("corner", corner), ("kind", kind), ("oracle", "evidence"))))
     for lim in LIMITS:
         out.append(Case(_key("step-steer", f"limit/{lim:g}"), "fault", "step-steer", limit=lim))
     return out
@@ -99,11 +102,15 @@ class _Watched:
     torque: ``control.allocation.body_loads``) and whether a healthy corner had
     room left in the roll direction.
 
-    ``oracle`` (a study device, not shipped): the corner is known lost at the
-    onset, with its true torque (the measurement never frozen) -- the best the
-    re-allocation can do, whatever the corner health's detection time."""
+    ``oracle`` (a study device, not shipped): "onset", the corner is known
+    lost at the onset, with its true torque (the measurement never frozen) --
+    the best the re-allocation can do, whatever the corner health's detection
+    time; "evidence", lost at the first frame its measured torque lies beyond
+    the bound (``safety.DISAGREE_NM``) -- the best any detector reading the
+    measured torque can do (a stuck corner gives what it is commanded until
+    the command leaves its torque)."""
 
-    def __init__(self, controller, corner: str | None, silent: bool, oracle: bool = False):
+    def __init__(self, controller, corner: str | None, silent: bool, oracle: str | None = None):
         self.c = controller
         self.corner = None if corner is None else CORNERS.index(corner)
         self.field = f"meas_torque_{corner.lower()}" if silent and not oracle else None
@@ -112,6 +119,7 @@ class _Watched:
         self.lost_at = None
         self.lost = {}
         self.lost_torque = {}   # corner -> its measured torque [N m] when it was lost
+        self.off_at = None      # when the faulted corner's measured torque first lay beyond the bound [s]
         self.roll = []          # (t, law's roll moment, delivered roll moment, a healthy corner had room)
 
     def update(self, m, t):
@@ -120,10 +128,15 @@ class _Watched:
                 self.frozen = getattr(m, self.field)
             m = m._replace(**{self.field: self.frozen})
         step = self.c.step
-        if self.oracle and t >= ONSET and self.corner not in step.supervisor.corners.lost:
-            step.supervisor.corners.lost[self.corner] = "known at the onset (oracle)"
+        mon = step.supervisor.corners
+        if self.oracle and t >= ONSET and self.corner not in mon.lost and (
+                self.oracle == "onset" or mon._since[self.corner] is not None):
+            mon.lost[self.corner] = f"known at the {self.oracle} (oracle)"
         q = self.c.update(m, t)
         lost = step.supervisor.corners.lost
+        if self.off_at is None and self.corner is not None and t >= ONSET \
+                and step.supervisor.corners._since[self.corner] is not None:
+            self.off_at = t
         if lost and self.lost_at is None:
             self.lost_at, self.lost = t, dict(lost)
             self.lost_torque = {i: getattr(m, f"meas_torque_{CORNERS[i].lower()}") for i in lost}
@@ -153,7 +166,7 @@ def run_case(case) -> dict:
     from . import actuator_audit
     from .runs import study_controller
     opts = dict(case.options)
-    corner, kind, oracle = opts.get("corner"), opts.get("kind"), opts.get("oracle", False)
+    corner, kind, oracle = opts.get("corner"), opts.get("kind"), opts.get("oracle")
     passive = case.key.endswith("/passive")
     setup, report = _setup(corner, kind)
     watched = None
@@ -180,7 +193,8 @@ def run_case(case) -> dict:
     out["roll_before_spin"] = float(np.max(np.abs(r["roll"][r.t <= spin]), initial=0.0) * DEG) if spin else None
     if watched is not None:
         out.update(lost_at=watched.lost_at, lost=watched.lost, unmet=_unmet(watched.roll, spin),
-                   lost_torque=watched.lost_torque, limit=c.step.limits.torque[watched.corner or 0])
+                   lost_torque=watched.lost_torque, limit=c.step.limits.torque[watched.corner or 0],
+                   off_at=watched.off_at)
     if watched is not None and watched.lost_at is not None:
         # share of the time after the loss that every healthy corner was commanded at its limit
         cmd, lim = np.abs(r.corners("t_cmd")), c.step.limits.torque
@@ -249,7 +263,9 @@ def report_lines(res: dict) -> list[str]:
          "corner's true torque (a study device, not shipped: the best the re-allocation does whatever the "
          "detection time). 'unmet / room': the share of the cycles after the loss (up to the spin-out) the "
          f"corners gave the law's roll moment more than {100 * SHORTFALL:g} % short, and of those with a healthy "
-         "corner's room left in the roll direction (the allocation's choice, not the limits)."]
+         "corner's room left in the roll direction (the allocation's choice, not the limits). A stuck corner's "
+         "reason also gives its 'first evidence' oracle: lost at the first frame its measured torque lies beyond "
+         "the corner health's bound."]
     f = _facts()
     for man in MANOEUVRES:
         p = _row(res[_key(man, "passive")])
@@ -265,11 +281,12 @@ def report_lines(res: dict) -> list[str]:
                     f"{r['lost_at']:.2f} (" + "; ".join(f"{CORNERS[i]} {why}" for i, why in r["lost"].items()) + ")")
             d = row["roll_peak"] - p["roll_peak"]
             o = res.get(_key(man, f"{what}/oracle"))
+            ev = res.get(_key(man, f"{what}/evidence"))
             um = r.get("unmet")
             if what not in ("passive", "healthy") and r.get("diverged_at") is not None:
                 diverged.append(what)
             elif what not in ("passive", "healthy") and d > 0.0:
-                worse.append((what, d, r, o))
+                worse.append((what, d, r, o, ev))
             pre = f"{r['roll_before_spin']:.2f}" if r.get("roll_before_spin") is not None else "-"
             L.append(f"| {what} | {row['roll_peak']:.2f} | {d:+.2f} | {pre} | "
                      f"{_row(o)['roll_peak']:.2f} | " if o is not None else
@@ -277,14 +294,26 @@ def report_lines(res: dict) -> list[str]:
             L[-1] += (f"{100 * um['unmet']:.0f} / {100 * um['unused']:.0f} | " if um else "- | ") + \
                 f"{_lift(row)} | {outcome(row)} | {lost} |"
         L += ["", f"Worse than passive: {len(worse)} of {len(CORNERS) * len(KINDS)}" + ("." if not worse else ":"), ""]
-        L += [f"* {_why(f, man, what, d, r, o, pp)}" for what, d, r, o in worse]
+        L += [f"* {_why(f, what, d, r, o, ev, pp)}" for what, d, r, o, ev in worse]
         if diverged:
             L += ["", f"The plant diverged in {len(diverged)} ({', '.join(diverged)}): no figure to judge."]
     L += _limit_lines(res)
     return L
 
 
-def _why(f, man: str, what: str, d: float, r: dict, o: dict | None, passive: dict) -> str:
+def _evidence(ev: dict, p_peak: float, r: dict) -> str:
+    """The first-evidence oracle's verdict on a detection-limited case."""
+    peak = _row(ev)["roll_peak"]
+    out = f"; lost at the first evidence (oracle) {peak:.2f} deg"
+    if peak > p_peak:
+        return out + (", still above the passive car's: no detector reading the measured torque does better, "
+                      "so this is the best achievable")
+    return out + (f", the best a detector reading the measured torque can do: the "
+                  f"{1000 * (r['lost_at'] - r['off_at']):.0f} ms the corner health takes after it "
+                  "(the bound's time or impulse, against a healthy drive's transients) are the rest")
+
+
+def _why(f, what: str, d: float, r: dict, o: dict | None, ev: dict | None, passive: dict) -> str:
     """Why one case is worse than the passive car, in numbers: a spinning car's
     roll, the detection time, or the three corners' roll-moment capacity."""
     p_peak = _row(passive)["roll_peak"]
@@ -298,9 +327,13 @@ def _why(f, man: str, what: str, d: float, r: dict, o: dict | None, passive: dic
                       + "; the peak comes later, with the car off its heading.")
     corner = CORNERS.index(what.split("/")[0])
     if o is not None and _row(o)["roll_peak"] <= p_peak:
-        return out + (f"the detection time: lost at {r['lost_at']:.2f} s, {1000 * (r['lost_at'] - ONSET):.0f} ms "
+        off = (f"its measured torque first lay beyond the bound at {r['off_at']:.2f} s (before that it gave "
+               "what it was commanded: no measurement tells it from a healthy one), "
+               if r.get("off_at") is not None and r["off_at"] <= r["lost_at"] else "")
+        return out + (f"the detection time: {off}lost at {r['lost_at']:.2f} s, {1000 * (r['lost_at'] - ONSET):.0f} ms "
                       f"after the onset; known at the onset (oracle) the same fault gives "
-                      f"{_row(o)['roll_peak']:.2f} deg, below the passive car's.")
+                      f"{_row(o)['roll_peak']:.2f} deg, below the passive car's"
+                      + (_evidence(ev, p_peak, r) if ev is not None else "") + ".")
     lim = r["limit"]
     stuck = r["lost_torque"].get(corner, 0.0) if what.endswith("/stuck") else 0.0
     three, four = _capacity(f, corner, stuck, lim), _capacity(f, -1, 0.0, lim)
