@@ -63,7 +63,8 @@ commands of the last ``ENVELOPE_FRAMES`` frames (the measurement's latency)
 for ``DISAGREE_S``, or sooner once its excess beyond ``DISAGREE_NM``
 integrates to ``DISAGREE_IMPULSE`` (a stuck or open actuator, an inverter in
 its fail-safe, none reported: a corner stuck against a reversed command is
-~500 N m off and found in ~60 ms instead of 100 ms). Measured torque beyond the command in its own
+up to ~500 N m off and found 80 ms after the first frame beyond the bound in
+the 45 mph fishhook instead of 100 ms). Measured torque beyond the command in its own
 direction (overshoot, bounded by the drive's current limit) is not
 disagreement; all four disagreeing at once is a suspect measurement, not four
 lost corners. Short of the envelope in the command's direction while still
@@ -123,9 +124,10 @@ CORNERS = _C.corners
 DISAGREE_NM = 50.0        # [N m] outside the command envelope: far above noise (0.3 N m) and lag
 DISAGREE_S = 0.1          # [s] for this long: ten Actuator_Status frames, twice the wheel-lift transients
 DISAGREE_IMPULSE = 25.0   # [N m s] or sooner, once the excess beyond DISAGREE_NM integrates to this (a corner
-                          # stuck against a reversed command, ~500 N m off: in ~60 ms). Measured (the fault table's
+                          # stuck against a reversing command: 80 ms after the first frame beyond the bound in the
+                          # 45 mph fishhook, the excess growing as the command leaves). Measured (the fault table's
                           # fishhooks): the healthy car's largest 1.7 N m s; a healthy drive beside a stuck one, the
-                          # rocker driven past what it can follow, up to 16.8 N m s in a disagreement under 100 ms
+                          # rocker driven past what it can follow, up to 16.8 N m s (python, DISAGREE_IMPULSE off)
 ENVELOPE_FRAMES = 10      # the commands of the last 20 ms: Actuator_Status's 10 ms period and the drive's lag
 SILENT_FRAMES = 10        # Actuator_Status frames (100 ms) with a corner's value frozen: it stopped answering
 MEAS_FULL_SCALE = _C.ranges["Actuator_Status"][f"MeasTorque{CORNERS[0]}"][1]   # [N m] a reading pinned here is

@@ -41,7 +41,8 @@ the problem has one free direction, warp, and the torque penalty picks the
 least torque along it.
 
 Alternatives measured and not taken (the fault table, ``plant_sim.study.faults``,
-72 cases, FF-PID-non; worse-than-passive count 15 with these weights):
+72 cases, FF-PID-non, with the corner health's 100 ms detection of then;
+worse-than-passive count 15 with these weights):
 
 * roll first, lexicographically (the roll moment met exactly up to the
   healthy corners' reach ``sum |t_i/2 beta_i| limit_i``, then the least heave
