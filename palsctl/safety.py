@@ -127,7 +127,7 @@ DISAGREE_IMPULSE = 25.0   # [N m s] or sooner, once the excess beyond DISAGREE_N
                           # stuck against a reversing command: 80 ms after the first frame beyond the bound in the
                           # 45 mph fishhook, the excess growing as the command leaves). Measured (the fault table's
                           # fishhooks): the healthy car's largest 1.7 N m s; a healthy drive beside a stuck one, the
-                          # rocker driven past what it can follow, up to 16.8 N m s (python, DISAGREE_IMPULSE off)
+                          # rocker driven past what it can follow, up to 16.8 N m s (measured with DISAGREE_IMPULSE off)
 ENVELOPE_FRAMES = 10      # the commands of the last 20 ms: Actuator_Status's 10 ms period and the drive's lag
 SILENT_FRAMES = 10        # Actuator_Status frames (100 ms) with a corner's value frozen: it stopped answering
 MEAS_FULL_SCALE = _C.ranges["Actuator_Status"][f"MeasTorque{CORNERS[0]}"][1]   # [N m] a reading pinned here is
