@@ -120,6 +120,7 @@ class _Watched:
         self.lost = {}
         self.lost_torque = {}   # corner -> its measured torque [N m] when it was lost
         self.off_at = None      # when the faulted corner's measured torque first lay beyond the bound [s]
+        self.derated = {}       # corner -> (time [s], the limit [N m]) it was first derated to
         self.roll = []          # (t, law's roll moment, delivered roll moment, a healthy corner had room)
 
     def update(self, m, t):
@@ -134,6 +135,8 @@ class _Watched:
             mon.lost[self.corner] = f"known at the {self.oracle} (oracle)"
         q = self.c.update(m, t)
         lost = step.supervisor.corners.lost
+        for i, lim in step.supervisor.corners.derated.items():
+            self.derated.setdefault(i, (t, lim))
         if self.off_at is None and self.corner is not None and t >= ONSET \
                 and step.supervisor.corners._since[self.corner] is not None:
             self.off_at = t
@@ -194,7 +197,7 @@ def run_case(case) -> dict:
     if watched is not None:
         out.update(lost_at=watched.lost_at, lost=watched.lost, unmet=_unmet(watched.roll, spin),
                    lost_torque=watched.lost_torque, limit=c.step.limits.torque[watched.corner or 0],
-                   off_at=watched.off_at)
+                   off_at=watched.off_at, derated=watched.derated)
     if watched is not None and watched.lost_at is not None:
         # share of the time after the loss that every healthy corner was commanded at its limit
         cmd, lim = np.abs(r.corners("t_cmd")), c.step.limits.torque
@@ -257,8 +260,9 @@ def report_lines(res: dict) -> list[str]:
          "(open circuit), `inverter-open` / `inverter-short` (the inverter faulted into that fail-safe), all "
          "unreported; `reported` (OVERCURRENT on Actuator_Health, default fail-safe); `silent` (no commands "
          "reach it, its measured torque frozen). 'lost at': when the controller took the corner out (never: "
-         "it ran the four-corner law throughout). Wheel lift: total time with two wheels or a tip-up off the "
-         "ground. 'vs passive': roll peak minus the passive car's. 'before spin-out': the roll peak up to the "
+         "it ran the four-corner law throughout), and any corner it derated (kept in at what it gave: an active "
+         "short circuit's braking torque in the command's direction looks so until it turns). Wheel lift: "
+         "total time with two wheels or a tip-up off the ground. 'vs passive': roll peak minus the passive car's. 'before spin-out': the roll peak up to the "
          "spin-out, if the car spun. 'oracle': the same fault known to the allocator at its onset with the "
          "corner's true torque (a study device, not shipped: the best the re-allocation does whatever the "
          "detection time). 'unmet / room': the share of the cycles after the loss (up to the spin-out) the "
@@ -279,6 +283,8 @@ def report_lines(res: dict) -> list[str]:
             row = _row(r)
             lost = ("-" if what == "passive" else "never" if r.get("lost_at") is None else
                     f"{r['lost_at']:.2f} (" + "; ".join(f"{CORNERS[i]} {why}" for i, why in r["lost"].items()) + ")")
+            lost += "".join(f"; {CORNERS[i]} derated to {lim:.0f} N m at {t:.2f} s"
+                            for i, (t, lim) in r.get("derated", {}).items())
             d = row["roll_peak"] - p["roll_peak"]
             o = res.get(_key(man, f"{what}/oracle"))
             ev = res.get(_key(man, f"{what}/evidence"))
