@@ -49,7 +49,8 @@ States (the DBC's ``ControllerState`` table):
   believes is non-finite, a late command, or the CAN controller is bus-off (until
   it is back): torque ramps to zero (linearly, in ``ramp_time`` <= 50 ms).
 * FAULT: fewer than ``MIN_CORNERS`` corners left (see corner health below), or
-  a corner lost with no calibration to re-allocate through: torque ramps to
+  a corner lost with no calibration to re-allocate through (unless every lost
+  corner awaits its drive's restart: SAFE until they are back): torque ramps to
   zero and stays there until the mode is requested OFF and then on again.
 
 Corner health (``CornerMonitor``): a corner is lost when its Actuator_Health
@@ -76,7 +77,14 @@ against that limit from then on. A lost corner's command
 goes to zero and the running law's roll and pitch moments are re-allocated to
 the others (``control.allocation``): DEGRADED, ACTUATOR_FAULT, the corner on
 Controller_Status.LostCorners and an event. It stays lost (or derated) until a
-mode request re-arms it (a fault still there loses it again at once).
+mode request re-arms it (a fault still there loses it again at once), except a
+corner lost by its own OVERCURRENT/SENSOR report: a drive that tripped and
+restarted clears its report, and once clear for ``REARM_CLEAR_S`` the corner is
+back (an event), up to the ``latch_trips``-th such loss within ``latch_window``,
+after which it stays lost (never flap). Were more corners lost than
+``MIN_CORNERS`` allows, all by such reports, the state is SAFE (zero torque,
+"awaiting their drives' restart") rather than FAULT, and the ladder comes back
+through its recovery window when they return.
 * STOPPING: the daemon's shutdown ramp-out (``runtime.daemon``), on the bus.
 
 Deny by default: a watched message missing from the health report counts as
@@ -133,6 +141,10 @@ SILENT_FRAMES = 10        # Actuator_Status frames (100 ms) with a corner's valu
 MEAS_FULL_SCALE = _C.ranges["Actuator_Status"][f"MeasTorque{CORNERS[0]}"][1]   # [N m] a reading pinned here is
                           # saturated, not frozen (the plant's overshoot beyond its peak reads 300 N m)
 MIN_CORNERS = 2           # fewer healthy corners than this: FAULT (one corner alone mostly heaves the body)
+REARM_CLEAR_S = 0.3       # [s] a corner lost by its own OVERCURRENT/SENSOR report is back once its Actuator_Health
+                          # has been clear this long: three 100 ms frames after the drive restarted (the DBC's
+                          # FaultFL comment: the bit clears on the first frame after a restart with no new trip;
+                          # the plant's drive restarts ~40 ms after a trip)
 DEGRADE_FAULTS = frozenset(ACTUATOR_REPORTS.values()) | {"OVERRUN", "CAN_ERROR_PASSIVE", "FOREIGN_SENDER"}  # mode kept
 FOREIGN_HOLD = 1.0                       # [s] FOREIGN_SENDER stays this long after the last foreign frame
 MODES = _C.modes
@@ -180,6 +192,16 @@ class CornerMonitor:
     _last_t: float | None = None                                 # time of the last judged Actuator_Status [s]
     _frozen: list = field(default_factory=lambda: [0] * 4)       # frames in a row with the value unchanged
     _last_meas: tuple | None = None
+    rearm_losses: int = 3                # a corner's report losses within rearm_window keeping it lost (the
+    rearm_window: float = 10.0           # [s] supervisor's latch_trips / latch_window_s, set by the Supervisor)
+    kept: set = field(default_factory=set)               # corners lost for good: no return without a mode request
+    _by_report: dict = field(default_factory=dict)       # corner -> time [s] its report went clear (None: not yet)
+    _losses: dict = field(default_factory=dict)          # corner -> times [s] it was lost by its report
+
+    @property
+    def returnable(self) -> bool:
+        """Every lost corner was lost by its own report and may come back when its drive restarts."""
+        return all(i in self._by_report and i not in self.kept for i in self.lost)
 
     @property
     def mask(self) -> int:
@@ -193,6 +215,9 @@ class CornerMonitor:
     def rearm(self) -> None:
         self.lost = {}
         self.derated = {}
+        self.kept = set()
+        self._by_report = {}
+        self._losses = {}
         self._since = [None] * 4
         self._excess = [0.0] * 4
         self._short = [0.0] * 4
@@ -209,9 +234,13 @@ class CornerMonitor:
         events = []
         if faults is not None:
             for i, bits in enumerate(faults):
-                if bits & ACTUATOR_FATAL and i not in self.lost:
-                    names = "/".join(n for n, b in _C.actuator_fault_bits.items() if bits & b & ACTUATOR_FATAL)
-                    events.append(self._lose(t, i, f"{names} reported"))
+                if bits & ACTUATOR_FATAL:
+                    if i not in self.lost:
+                        events.append(self._lose_reported(t, i, bits))
+                    elif i in self._by_report:
+                        self._by_report[i] = None
+                elif i in self._by_report and i not in self.kept:
+                    events.extend(self._clear(t, i))
         if measured is None or not measured_new or not self._commands:
             return events
         prev, self._last_meas = self._last_meas, tuple(measured)
@@ -273,6 +302,35 @@ class CornerMonitor:
         short = given >= DISAGREE_NM or (given >= 0.0 and bool(bits & DERATING))
         return max(meas - hi, lo - meas), short
 
+    def _lose_reported(self, t: float, i: int, bits: int) -> Event:
+        """Corner i lost by its own OVERCURRENT/SENSOR report: back when the report
+        has been clear for REARM_CLEAR_S, unless this is its ``rearm_losses``-th
+        such loss within ``rearm_window`` (never flap: then it stays lost)."""
+        names = "/".join(n for n, b in _C.actuator_fault_bits.items() if bits & b & ACTUATOR_FATAL)
+        times = [x for x in self._losses.get(i, ()) if x > t - self.rearm_window] + [t]
+        self._losses[i] = times
+        self._by_report[i] = None
+        if len(times) >= self.rearm_losses:
+            self.kept.add(i)
+            return self._lose(t, i, f"{names} reported, {len(times)} times in {self.rearm_window:g} s: "
+                                    "kept out until a mode request")
+        return self._lose(t, i, f"{names} reported (loss {len(times)} of {self.rearm_losses} in "
+                                f"{self.rearm_window:g} s before it is kept out)")
+
+    def _clear(self, t: float, i: int) -> list:
+        """Corner i's report is clear at ``t``: back in once clear for REARM_CLEAR_S."""
+        since = self._by_report[i]
+        if since is None:
+            self._by_report[i] = t
+            return []
+        if t - since < REARM_CLEAR_S:
+            return []
+        del self._by_report[i]
+        self.lost.pop(i, None)
+        self._since[i], self._excess[i], self._frozen[i] = None, 0.0, 0
+        return [Event(t, "info", f"corner {CORNERS[i]} back: its report clear for {1000 * (t - since):.0f} ms "
+                                 "(the drive restarted); the four-corner law again", "corner")]
+
     def _lose(self, t: float, i: int, reason: str) -> Event:
         self.lost[i] = reason
         return Event(t, "error", f"corner {CORNERS[i]} lost: {reason}; the others run the re-allocated law",
@@ -305,6 +363,9 @@ class Supervisor:
     _foreign_t: float = -math.inf        # time of the last foreign frame seen
     _rejected: bool = False              # a mode request was refused since the last step
     _pending: list = field(default_factory=list)
+
+    def __post_init__(self):
+        self.corners.rearm_losses, self.corners.rearm_window = self.latch_trips, self.latch_window
 
     # --- mode requests ------------------------------------------------------------
     def request_mode(self, mode: str, t: float, source: str = "config") -> bool:
@@ -395,6 +456,8 @@ class Supervisor:
         if n_lost:
             faults.add("ACTUATOR_FAULT")
         fatal = n_lost > 4 - MIN_CORNERS or (n_lost and not self.allocation)
+        awaiting = fatal and self.corners.returnable      # zero torque until their drives restart, not FAULT
+        fatal = fatal and not awaiting
         if not torque_valid:
             faults.add("TORQUE_INVALID")
         if not self.ff_available:
@@ -413,7 +476,7 @@ class Supervisor:
             faults.add(LATE)
             lost.add(LATE)
         # nothing runs: a torque the gate had to zero, a believed input non-finite, a bus we are not on
-        nothing = not torque_valid or not inputs_valid or can_state == CAN_BUS_OFF
+        nothing = not torque_valid or not inputs_valid or can_state == CAN_BUS_OFF or awaiting
         self._choose_rung(t, lost, nothing)
         if self.latched:
             faults.add("LATCHED")
@@ -428,7 +491,9 @@ class Supervisor:
             pass
         elif self.rung is None:
             if self.state in (State.ACTIVE, State.DEGRADED):
-                why = sorted(faults - {"LATCHED"}) + ([] if inputs_valid else ["non-finite input"])
+                why = (sorted(faults - {"LATCHED"}) + ([] if inputs_valid else ["non-finite input"])
+                       + ([f"corners {', '.join(CORNERS[i] for i in sorted(self.corners.lost))} awaiting "
+                           "their drives' restart"] if awaiting else []))
                 self._to(State.SAFE, t, "no rung left: " + ", ".join(why))
         else:
             target = State.ACTIVE if self.rung == self.requested and not degrade else State.DEGRADED

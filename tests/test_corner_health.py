@@ -9,7 +9,7 @@ import pytest
 
 from helpers import CONTRACT
 from palsctl.control.allocation import allocate, body_loads
-from palsctl.safety import DISAGREE_S, SILENT_FRAMES
+from palsctl.safety import DISAGREE_S, REARM_CLEAR_S, SILENT_FRAMES
 from test_daemon_node import CAL, DT, Rig, _rolled
 
 CORNERS = CONTRACT.corners
@@ -147,6 +147,8 @@ def test_a_corner_lost_on_the_pid_and_the_virtual_bar_rungs():
 
 
 def test_two_corners_left_run_three_lost_is_a_fault():
+    """FL and RR lost by their reports, FR open (unreported: it will not come
+    back by itself): two corners would be left, FAULT, zero torque."""
     car = Car()
     r = car.r
     try:
@@ -155,9 +157,59 @@ def test_two_corners_left_run_three_lost_is_a_fault():
         r.plant.override = {"Actuator_Health": {"FaultFL": bits, "FaultRR": bits}}
         car.run(100)
         assert r.node.decision.state.name == "DEGRADED" and _roll(r.node.torque) < 0
-        r.plant.override["Actuator_Health"]["FaultFR"] = bits
+        car.bad = {"FR": 0.0}
         car.run(100)
         assert r.node.decision.state.name == "FAULT" and not any(r.node.torque)
+    finally:
+        r.close()
+
+
+def test_three_corners_lost_by_their_reports_wait_for_their_drives_and_come_back():
+    """Three drives report OVERCURRENT at once (each tripped; the plant's restart
+    themselves): SAFE, zero torque, not the latched FAULT; once the reports have
+    been clear for REARM_CLEAR_S the corners are back, each with an event, and
+    the requested law runs on all four again without a mode request."""
+    car = Car()
+    r = car.r
+    try:
+        car.run(400)
+        bits = CONTRACT.actuator_fault_bits["OVERCURRENT"]
+        r.plant.override = {"Actuator_Health": {"FaultFL": bits, "FaultFR": bits, "FaultRR": bits}}
+        car.run(100)
+        assert r.node.decision.state.name == "SAFE" and not any(r.node.torque)
+        t_clear = r.k * DT
+        r.plant.override = {}
+        car.run(int((REARM_CLEAR_S + 0.5) / DT))
+        assert not r.node.supervisor.corners.lost and r.node.decision.state.name == "ACTIVE"
+        assert all(abs(q) > 50.0 for q in r.node.torque), r.node.torque
+        back = [e for e in r.node.events if " back: " in e.message]
+        assert sorted(e.message.split()[1] for e in back) == ["FL", "FR", "RR"]
+        assert all(e.t - t_clear >= REARM_CLEAR_S for e in back)
+    finally:
+        r.close()
+
+
+def test_a_corner_whose_drive_keeps_tripping_stays_lost():
+    """FR reports OVERCURRENT, clears, reports again: back twice, the third loss
+    within the latch window keeps it out (never flap) until a mode request."""
+    car = Car()
+    r = car.r
+    try:
+        car.run(400)
+        bits = CONTRACT.actuator_fault_bits["OVERCURRENT"]
+        mon = r.node.supervisor.corners
+        for n in range(3):
+            r.plant.override = {"Actuator_Health": {"FaultFR": bits}}
+            car.run(60)                                          # the next 100 ms Actuator_Health frame
+            assert 1 in mon.lost, n
+            r.plant.override = {}
+            car.run(int((REARM_CLEAR_S + 0.2) / DT))
+            assert (1 in mon.lost) == (n == 2), (n, mon.lost)
+        assert r.node.torque[1] == 0.0 and _roll(r.node.torque) < 0
+        assert "kept out" in mon.lost[1]
+        r.reader.port.send("Controller_Mode_Request", {"RequestedMode": CONTRACT.mode_values["FF_PID"]})
+        car.run(60)
+        assert not mon.lost and r.node.decision.state.name == "ACTIVE"
     finally:
         r.close()
 

@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 
 from palsctl.bus.receive import Health, MessageHealth
 from palsctl.contract import contract
-from palsctl.safety import WATCHED, State, Supervisor, gate
+from palsctl.safety import REARM_CLEAR_S, WATCHED, State, Supervisor, gate
 
 NAMES = tuple(WATCHED)
 LIMITS = (166.0, 166.0, 165.0, 165.0)
@@ -132,17 +132,31 @@ def test_mode_requests_are_checked():
     assert sup.request_mode("OFF", 0.0, "CAN") and sup.requested == "OFF"
 
 
-def test_actuator_fault_latches_until_off():
+def test_actuator_fault_waits_for_the_restart_and_latches_on_the_third():
+    """OVERCURRENT with no per-corner report (every corner has it): SAFE, zero
+    torque, until a valid report has been clear REARM_CLEAR_S (the drives
+    restarted), then the ladder's recovery and ACTIVE; the third time within the latch window
+    it is FAULT, which only an OFF request acknowledges."""
     sup = Supervisor(requested="PID", recovery_cycles=1)
     run(sup, 5)
-    d = sup.step(1.0, 0.002, health(), True, actuator_faults=0x2)
+    t = 1.0
+    for n in range(3):
+        d = sup.step(t, 0.002, health(), True, actuator_faults=0x2)
+        if n < 2:
+            assert d.state == State.SAFE and d.mode == "PID", n
+            clear = [sup.step(t + k * 0.002, 0.002, health(), True, corner_faults=(0,) * 4)     # a valid report
+                     for k in range(1, int(REARM_CLEAR_S / 0.002) + 20)]
+            assert clear[-30].state == State.SAFE and clear[-30].scale == 0.0, n
+            assert clear[-1].state == State.ACTIVE, n
+            assert run(sup, 20, t0=t + 0.5).state == State.ACTIVE, n      # a stale report (None) keeps it
+            t += 1.0
     assert d.state == State.FAULT and d.mode == "OFF"
-    d = run(sup, 50, t0=1.1)
+    d = run(sup, 500, t0=t + 0.1)
     assert d.state == State.FAULT and d.scale == 0.0
-    assert not sup.request_mode("PID", 2.0, "CAN")
-    assert sup.request_mode("OFF", 2.0, "CAN") and sup.state == State.INIT
-    assert sup.request_mode("PID", 2.0, "CAN")
-    assert run(sup, 3, t0=2.1).state == State.ACTIVE
+    assert not sup.request_mode("PID", t + 2.0, "CAN")
+    assert sup.request_mode("OFF", t + 2.0, "CAN") and sup.state == State.INIT
+    assert sup.request_mode("PID", t + 2.0, "CAN")
+    assert run(sup, 3, t0=t + 2.1).state == State.ACTIVE
 
 
 def test_an_invalid_torque_drives_safe():
