@@ -16,11 +16,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from palsctl.contract import contract as default_contract
+
 from .vehicle import layout as L
 from .scenarios.driver import Observation
 from .errors import DivergenceError, InputError
 from .vehicle.events import Interval, RolloverDetector, lift_events
 from .vehicle.faults import HEALTHY, ActuatorSetup
+from .vehicle.health_report import ActuatorHealthReport
 from .vehicle.params import Vehicle
 from .vehicle.plant import PLANT_DT, Plant
 from .vehicle.sensors import SensorModel
@@ -191,6 +194,8 @@ def simulate(vehicle: Vehicle, manoeuvre, controller=None, *, dt: float = PLANT_
     program = manoeuvre.driver(vehicle, control_period)
     sense = SensorModel(vehicle.sensors, control_period, seed, enabled=sensors) if controller else None
     rollover = RolloverDetector(vehicle)
+    if controller is not None and hasattr(controller, "health_source"):   # the daemon's step: it hears the drives
+        controller.health_source = ActuatorHealthReport(plant, default_contract())
     n = int(math.ceil(manoeuvre.duration / control_period)) + 1
     data = np.zeros((n, len(LOG_CHANNELS)))
     zero = (0.0, 0.0, 0.0, 0.0)

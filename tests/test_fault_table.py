@@ -53,7 +53,7 @@ def test_a_reported_overcurrent_on_the_simulated_car():
     assert np.all(cmd[after, 1] == 0.0)
     assert np.all(cmd[after, 0] < -50) and np.all(cmd[after, 2] < -50) and np.all(cmd[after, 3] > 50), \
         "a left turn: the left corners pull down, the right one pushes up"
-    assert w.lost == {1: "OVERCURRENT reported"}
+    assert list(w.lost) == [1] and w.lost[1].startswith("OVERCURRENT reported"), w.lost
     passive = faults.run_case(Case("fault/step-steer/passive", "fault", "step-steer"))
     fault = faults.run_case(Case("fault/step-steer/FR/reported", "fault", "step-steer",
                                  (("corner", "FR"), ("kind", "reported"))))

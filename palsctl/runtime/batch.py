@@ -18,11 +18,12 @@ given it loads the configured one exactly as the daemon does
 (``load_calibration_for``), in every mode: PID's torque does not depend on it,
 but its degradation ladder does (the virtual anti-roll bar, a lost corner's
 re-allocation; without one a lost corner is FAULT, zero torque on all four), so
-a PID run without it would not be the daemon's. The batch plant reports no
-actuator health, so ``Actuator_Health`` goes out as "no fault" at its cycle
-time (winding temperature 25 degC, not modelled here), the drive's over-current
-trips included: the bench node reports those (OVERCURRENT), so where a drive
-trips (the 55 mph fishhook) the bench's daemon loses corners the batch's keeps.
+a PID run without it would not be the daemon's. ``health_source``, if set (the
+batch simulator sets it from the plant: ``plant_sim.vehicle.health_report``,
+the bench node's rule), is called once per ``Actuator_Health`` frame for its
+values, so the batch's daemon sees the drives' over-current trips and derating
+as the bench's does; without it ``Actuator_Health`` goes out as "no fault"
+(winding temperature 25 degC).
 ``withheld`` maps a message to the time [s] from which it is no longer
 delivered (a lost sensor: the degradation ladder's studies and tests). ``reports``
 maps a corner to (time [s], Actuator_Health fault bits) the actuator reports
@@ -66,6 +67,16 @@ class BatchController:
         self._t_prev = None
         self.withheld: dict[str, float] = {}
         self.reports: dict[str, tuple[float, int]] = {}
+        self.health_source = None        # () -> Actuator_Health values, one call per frame (see the module doc)
+
+    def _actuator_health(self, t: float) -> dict:
+        """This Actuator_Health frame's values: the plant's report (or "no fault"),
+        with the fault bits of ``reports`` in force at ``t`` added."""
+        out = dict(self.health_source() if self.health_source is not None else self._health)
+        for corner, (start, bits) in self.reports.items():
+            if t >= start:
+                out[f"Fault{corner}"] = int(out[f"Fault{corner}"]) | bits
+        return out
 
     @property
     def period(self) -> float:
@@ -81,15 +92,13 @@ class BatchController:
         the ControllerInputs fields): the gated torque command [N m]."""
         c = self.contract
         values = c.to_bus(m)
-        values["Actuator_Health"] = self._health
-        if self.reports:
-            values["Actuator_Health"] = {**self._health, **{f"Fault{corner}": bits for corner, (start, bits)
-                                                           in self.reports.items() if t >= start}}
         rx = self.step.rx
         for spec in self._send:
             if t + GRID_EPS >= self._due[spec.name]:
                 while self._due[spec.name] <= t + GRID_EPS:
                     self._due[spec.name] += spec.period
+                if spec.name == "Actuator_Health":
+                    values[spec.name] = self._actuator_health(t)
                 if t < self.withheld.get(spec.name, float("inf")):
                     rx.on_values(spec.name, self._quantise(spec, values[spec.name]), t)
         dt = self.step.period if self._t_prev is None else t - self._t_prev

@@ -9,7 +9,8 @@ fail-safe (``actuator.fail_safe``: active short circuit by default, see
 (CMD_TIMEOUT); the first valid command after it is applied at once, no ramp of
 the actuator's own (the DBC's Rocker_Torque_Cmd comment: the controller ramps).
 An over-current trip of a drive is reported as OVERCURRENT on the next
-``Actuator_Health`` frame, even when the drive has restarted by then.
+``Actuator_Health`` frame, even when the drive has restarted by then
+(``plant_sim.vehicle.health_report``, the batch simulator's rule too).
 ``actuators`` injects actuator faults. Clocks:
 
 * ``lockstep``: after sending sensor set k (``Ride_Height`` last, the
@@ -36,6 +37,7 @@ from ..vehicle import layout as L
 from ..scenarios.driver import Observation
 from ..vehicle.events import RolloverDetector, lift_events
 from ..vehicle.faults import HEALTHY, ActuatorSetup
+from ..vehicle.health_report import ActuatorHealthReport
 from ..vehicle.plant import PLANT_DT, Plant
 from ..vehicle.sensors import SensorModel
 from ..sim import _FZ, _LIFT, LOG_CHANNELS, Result, _fill_row
@@ -103,7 +105,7 @@ class PlantNode:
         self.lockstep_misses = 0
         self.timeouts = 0
         self.timed_out = False
-        self._trips_reported = self.plant.act[:, L.A_TRIPS].copy()    # over-current trips on the last health frame
+        self._health = ActuatorHealthReport(self.plant, c)     # what Actuator_Health says (the DBC's rule)
         self.listeners = self.port.listeners     # e.g. a can.Logger for the bench's candump log
         self.publish = None          # publish(key_suffix, dict): ground truth on pals/<vid>/plant/**
         self.truth_every = max(1, int(round(1.0 / (TRUTH_RATE_HZ * period))))
@@ -137,25 +139,6 @@ class PlantNode:
             if remaining <= 0:
                 return self._cmd_state.accepted > before
 
-    def _actuator_health(self) -> dict:
-        """The next ``Actuator_Health`` frame's values, as the DBC's FaultFL
-        comment says: OVERTEMP while derating, CMD_TIMEOUT while the command is
-        lost, OVERCURRENT when the drive tripped since the previous frame (a trip
-        the drive has already restarted from included) or is still held in its
-        fail-safe by one; winding temperatures [degC]."""
-        act = self.plant.act
-        bits = self.contract.actuator_fault_bits
-        out = {}
-        for i, c in enumerate(self.contract.corners):
-            tripped = act[i, L.A_TRIPPED] != 0.0 or act[i, L.A_TRIPS] > self._trips_reported[i]
-            out[f"Fault{c}"] = ((bits["OVERTEMP"] if act[i, L.A_TEMP] > self.vehicle.actuator.derate_start_temperature
-                                 else 0)
-                                | (bits["OVERCURRENT"] if tripped else 0)
-                                | (bits["CMD_TIMEOUT"] if self.timed_out else 0))
-            out[f"WindingTemp{c}"] = float(act[i, L.A_TEMP])
-        self._trips_reported = act[:, L.A_TRIPS].copy()
-        return out
-
     def run(self, progress=None) -> Result:
         man = self.manoeuvre
         n = int(math.ceil(man.duration / self.period)) + 1
@@ -178,7 +161,7 @@ class PlantNode:
             meas = self.sensors.sample(plant, cmd.steer, cmd.throttle, cmd.brake)
             values = self.contract.to_bus(meas)
             if k % self.every["Actuator_Health"] == 0:        # built only when it goes out (100 ms)
-                values["Actuator_Health"] = self._actuator_health()
+                values["Actuator_Health"] = self._health(self.timed_out)
             for name in self.send_order:
                 if k % self.every[name] == 0:
                     self.port.send(name, values[name], t)
