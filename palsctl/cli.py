@@ -13,6 +13,7 @@
   palsctl foxglove [--port 8765]                      live Foxglove WebSocket bridge
   palsctl echo KEY / palsctl hz KEY                   a key's samples / its rate (ros2 topic echo / hz)
   palsctl candump [--channel vcan0 | --log bus.log]   the bus decoded with the DBC
+  palsctl replay bus.log --daemon                     a bus.log replayed into a daemon in another process
   palsctl busload [--bitrate 500000]                  bus load of dbc/pals.dbc
 
 Without --config every default applies: virtual bus 'pals', 500 Hz, PALS-PID,
@@ -304,6 +305,41 @@ def cmd_candump(args) -> int:
     return 0
 
 
+def cmd_replay(args) -> int:
+    import json
+
+    from .bus import replay as rp
+    from .bus.codec import BusCodec
+
+    codec = BusCodec(args.dbc)
+    if args.daemon:
+        if args.interface or args.channel or args.wait_for:
+            raise ConfigError("--daemon starts its own daemon on a private bus: no --interface, --channel, --wait-for")
+        r = rp.replay_into_daemon(args.log, args.speed, args.mode)
+        if r["returncodes"][1] != 0 or r["daemon"] is None:
+            print(f"palsctl: error: replay --daemon failed (exit codes daemon {r['returncodes'][0]}, replay "
+                  f"{r['returncodes'][1]}): {(r['stderr'][1] or r['stderr'][0]).strip().splitlines()[-1:]}",
+                  file=sys.stderr)
+            return 1
+        print("\n".join(rp.summary_lines(r)))
+        print("daemon: " + r["daemon"]["line"])
+        return 0
+    from . import config as cfgmod
+    from .bus.transport import BusConfig, make_bus
+
+    cfg = cfgmod.load(args.config)
+    if args.wait_for:
+        rp.wait_for_daemon(args.wait_for)
+    bus = make_bus(BusConfig(args.interface or cfg.bus.interface, args.channel or cfg.bus.channel, cfg.bus.bitrate))
+    try:
+        sent = rp.replay(codec, bus, args.log, args.speed)
+    finally:
+        bus.shutdown()
+    print(json.dumps(sent) if args.json else
+          f"replayed {sum(sent.values())} frames: " + ", ".join(f"{n} {k}" for n, k in sorted(sent.items())))
+    return 0
+
+
 def _tool(sub, name, help_, func, vid=True):
     """A subcommand that talks to a daemon over zenoh."""
     p = sub.add_parser(name, help=help_)
@@ -392,6 +428,19 @@ def build_parser() -> argparse.ArgumentParser:
     cd.add_argument("--seconds", type=_positive, help="stop after this long (default: until Ctrl-C or the log's end)")
     cd.add_argument("--dbc", help="DBC file (default: the packaged dbc/pals.dbc)")
     cd.set_defaults(func=cmd_candump)
+    rp = sub.add_parser("replay", help="play a candump log (a bench's bus.log) back onto a bus, to a daemon")
+    rp.add_argument("log", type=_mcap_file, metavar="LOG", help="candump log, e.g. runs/bench-.../bus.log")
+    rp.add_argument("--daemon", action="store_true", help="start a daemon in another process on a private bus "
+                    "(vcan0, else udp_multicast in a private netns) and replay into it; prints what it decoded")
+    rp.add_argument("--mode", help="with --daemon: the daemon's mode (default: the shipped default)")
+    rp.add_argument("--config", "-c", help="the configuration whose [bus] to replay onto (default: virtual 'pals')")
+    rp.add_argument("--interface", help="python-can interface, e.g. socketcan (default: the configuration's)")
+    rp.add_argument("--channel", help="e.g. vcan0 (default: the configuration's)")
+    rp.add_argument("--speed", type=_positive, default=1.0, help="replay this many times faster than recorded")
+    rp.add_argument("--wait-for", metavar="ENDPOINT", help="start once a daemon is alive at this zenoh endpoint")
+    rp.add_argument("--json", action="store_true", help="print the frames sent per message as JSON")
+    rp.add_argument("--dbc", help="DBC file (default: the packaged dbc/pals.dbc)")
+    rp.set_defaults(func=cmd_replay)
     bl = sub.add_parser("busload", help="bus load of dbc/pals.dbc at its cycle times (worst-case stuffing)")
     bl.add_argument("--bitrate", type=_bitrate, help="bit/s (default: 1 Mbit/s and 500 kbit/s)")
     bl.add_argument("--dbc", help="DBC file (default: the packaged dbc/pals.dbc)")

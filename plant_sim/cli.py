@@ -5,7 +5,7 @@
   plant-sim campaign campaigns/fishhook-robustness.toml
   plant-sim list                      manoeuvres with their parameters and duration
   plant-sim plot RUN                  a run folder, timeseries.npz, MCAP recording or candump bus.log
-  plant-sim fit --from REC.mcap...    refit the compensation model from recorded bench drives
+  plant-sim fit --from REC.mcap...    refit the compensation model from recorded drives (the daemon's telemetry)
   plant-sim envelope                  the actuator's torque-speed curves against its rating
 
 Errors (unknown names, bad options, a palsctl or zenoh problem) are one line
@@ -171,9 +171,19 @@ def _fit_from(args) -> int:
     from .study.fit import compare_fits, default_path, fit_recordings, write
 
     shipped = json.loads(default_path().read_text())
-    rec = fit_recordings(args.recordings)
+    rec = fit_recordings(args.recordings, args.source)
     diff = compare_fits(rec, shipped["fit"])
     print("runs: " + "; ".join(rec["runs"]))
+    print("target: " + ("tyre-load changes from the daemon's telemetry (ride heights through the strut's "
+                        "characteristic, measured torques through beta, roll-centre load transfer from ay)"
+                        if rec["source"] == "telemetry" else "the plant's true tyre loads (bench only)"))
+    if "target_error" in rec:
+        truth = compare_fits(rec, rec["truth_fit"])
+        print("the recording also holds the plant's truth: the telemetry target's error against it [N] "
+              "and the two fits' model difference:")
+        for axis in ("ay", "ax"):
+            print(f"  {axis}: " + ", ".join(f"{c} rms {e['rms_N']:.0f} max {e['max_N']:.0f} ({100 * truth[axis][c]:.2f} %)"
+                                            for c, e in rec["target_error"][axis].items()))
     worst = 0.0
     for axis in ("ay", "ax"):
         print(f"{axis}: model difference vs the batch fit (RMS, relative), and the recorded fit's RMSE [N]:")
@@ -185,7 +195,8 @@ def _fit_from(args) -> int:
     print(f"largest difference {100 * worst:.2f} %: {verdict} {100 * args.tolerance:.0f} %")
     if args.out:
         doc = dict(shipped, generated_by="plant-sim fit --from " + " ".join(map(str, args.recordings)))
-        doc["fit"] = {axis: dict(shipped["fit"][axis], source="recorded bench drives: " + "; ".join(rec["runs"]),
+        doc["fit"] = {axis: dict(shipped["fit"][axis], source=f"recorded drives ({rec['source']}): "
+                                 + "; ".join(rec["runs"]),
                                  **{k: rec[axis][k] for k in ("coefficients", "rmse_N", "valid_range")})
                       for axis in ("ay", "ax")}
         write(doc, Path(args.out))
@@ -482,8 +493,11 @@ def build_parser() -> argparse.ArgumentParser:
     ft.add_argument("--check", action="store_true", help="only check that a refit reproduces the file "
                     "(with --from: exit 1 if the recorded fit differs beyond --tolerance)")
     ft.add_argument("--from", dest="recordings", nargs="+", metavar="REC.mcap",
-                    help="fit from recorded bench drives (steady-state cornering and constant decelerations, "
-                         "with plant truth) instead of batch runs")
+                    help="fit from recorded drives (a steady-state cornering run and constant decelerations, "
+                         "each after its plant/manoeuvre marker) instead of batch runs")
+    ft.add_argument("--source", choices=("telemetry", "truth"), default="telemetry",
+                    help="with --from: fit the tyre-load changes derived from the daemon's telemetry (what a "
+                    "vehicle records; default) or the plant's truth (a bench only)")
     ft.add_argument("--tolerance", type=float, default=0.05, help="with --from: allowed model difference [1]")
     ft.set_defaults(func=cmd_fit)
     ev = sub.add_parser("envelope", help="the actuator's torque-speed curves (controlled, short and open "

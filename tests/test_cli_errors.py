@@ -82,6 +82,12 @@ CASES = {
                              "palsctl: error: --connect: 'udp/127.0.0.1': expected host:port"),
     "candump of a missing DBC": (("candump", "--dbc", "{tmp}/nope.dbc"),
                                  "palsctl: error: {tmp}/nope.dbc: cannot load DBC strictly"),
+    "replay a missing log": (("replay", "{tmp}/bus.log", "--daemon"),
+                             "palsctl replay: error: argument LOG: {tmp}/bus.log: no such file"),
+    "replay --daemon onto a given bus": (("replay", "/dev/null", "--daemon", "--channel", "vcan0"),
+                                         "palsctl: error: --daemon starts its own daemon on a private bus"),
+    "replay at speed 0": (("replay", "/dev/null", "--speed", "0"),
+                          "palsctl replay: error: argument --speed: "),
 }
 
 

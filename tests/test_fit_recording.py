@@ -1,6 +1,11 @@
-"""plant-sim fit --from: the compensation fit from recorded drives (the plant's
-true tyre loads on pals/<vid>/plant/truth) agrees with the batch fit of the same
-runs, through the recorder's file format and the plant node's 50 Hz rate."""
+"""plant-sim fit --from: the compensation fit from recorded drives.
+
+* From what a vehicle records (the default): the daemon's telemetry on the
+  bench -- ride heights, measured torques, IMU and attitude -- with the plant's
+  truth stripped from the recordings, against the fit on that truth.
+* From the plant's truth (``--source truth``): agrees with the batch fit of the
+  same runs, through the recorder's file format and the plant node's 50 Hz rate.
+"""
 
 import subprocess
 import sys
@@ -9,14 +14,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from palsctl.telemetry.recorder import McapFile
+from palsctl.telemetry.recorder import McapFile, read_messages
 from palsctl.telemetry.schemas import schema_for, stamp
-from palsctl.telemetry.zenoh_io import dumps
+from palsctl.telemetry.zenoh_io import dumps, free_loopback_port
 from plant_sim.bench.node import manoeuvre_doc
+from plant_sim.errors import InputError
 from plant_sim.scenarios.manoeuvres import ConstantDeceleration, SlowRampSteer
 from plant_sim.sim import simulate
-from plant_sim.study.fit import (_controller, braking_point, compare_fits, cornering_samples, fit_compensation,
-                                 fit_recordings)
+from plant_sim.study.fit import (TRUTH_KEYS, _controller, braking_point, compare_fits, cornering_samples,
+                                 fit_compensation, fit_recordings)
 
 PLANT_SIM = str(Path(sys.executable).with_name("plant-sim"))
 TRUTH_EVERY = 10          # the node publishes truth every 20 ms; simulate() logs every 2 ms
@@ -56,13 +62,14 @@ def test_recorded_fit_matches_the_batch_fit(drives, tmp_path):
     batch = fit_compensation(ay, dfy, np.array([p[0] for p in points]), np.array([p[1] for p in points]))
     path = tmp_path / "bench.mcap"
     record(path, drives)
-    rec = fit_recordings([path])
+    rec = fit_recordings([path], source="truth")
     assert len(rec["runs"]) == 4
     diff = compare_fits(rec, batch)
     print("\nrecorded vs batch fit, relative model difference:",
           {a: {c: f"{100 * v:.2f} %" for c, v in d.items()} for a, d in diff.items()})
     assert max(max(d.values()) for d in diff.values()) < 0.05
-    out = subprocess.run([PLANT_SIM, "fit", "--from", str(path)], capture_output=True, text=True, timeout=120)
+    out = subprocess.run([PLANT_SIM, "fit", "--from", str(path), "--source", "truth"], capture_output=True, text=True,
+                         timeout=120)
     assert out.returncode == 0, out.stderr
     assert "largest difference" in out.stdout and "steady-state-cornering" in out.stdout
 
@@ -71,8 +78,76 @@ def test_recorded_fit_matches_the_batch_fit(drives, tmp_path):
 def test_fit_from_a_recording_without_the_runs_says_what_it_found(drives, tmp_path):
     path = tmp_path / "brakes-only.mcap"
     record(path, drives[1:2])
-    out = subprocess.run([PLANT_SIM, "fit", "--from", str(path)], capture_output=True, text=True, timeout=120)
+    out = subprocess.run([PLANT_SIM, "fit", "--from", str(path), "--source", "truth"], capture_output=True, text=True,
+                         timeout=120)
     assert out.returncode == 2
     assert out.stderr.strip() == ("plant-sim: error: fit --from needs a recorded steady-state-cornering run and at "
-                                  "least two constant-deceleration runs (bench runs recorded with plant truth); "
+                                  "least two constant-deceleration runs with the plant's truth (plant/truth); "
                                   "found: constant-deceleration")
+
+
+# --- from what a vehicle records: the daemon's telemetry on the bench ---------------
+
+TOLERANCE = 0.05
+"""Largest model difference [1] (RMS over the fitted range, relative: ``compare_fits``)
+allowed between the fit on the telemetry target and the fit on the plant's true
+tyre loads. Measured on this bench: 2.56 % (ay, FL; at most 0.11 % on ax) with this
+test's 40 s ramp and 3, 6 m/s^2; 2.51 % with a 60 s ramp and 2, 4, 6 m/s^2. The target leaves out the unsprung masses' inertia and the tyre's
+damping, splits each axle's lateral force by load (the tyres' real split is
+not measured), and sees the sensors' noise, bias and DBC quantisation; 5 %
+of the 8 m/s^2 load transfer (about 270 N) is 25 N m of feedforward at
+beta = 11, which the PID closes. The coefficients one by one are not compared:
+c2 and c3 trade off against each other within the same curve."""
+
+
+def strip(src: Path, dst: Path, keys=TRUTH_KEYS) -> None:
+    """Copy a recording without the topics ``pals/<vid>/<key>`` (what only a bench has)."""
+    f = McapFile(dst, 32 * 1024)
+    for topic, schema, log_time, data in read_messages(src):
+        if not any(topic.endswith("/" + k) for k in keys):
+            f.write(topic, schema, data, log_time, log_time)
+    f.close()
+
+
+@pytest.fixture(scope="module")
+def bench_recordings(pals, tmp_path_factory):
+    """The daemon on the in-process bench (virtual CAN bus, lockstep, PALS-PID with
+    the shipped gains) driving a steady-state cornering ramp and two constant
+    decelerations, each recorded by palsctl's recorder: the telemetry a vehicle
+    records, and the plant's truth beside it."""
+    from plant_sim.bench.run import _virtual
+
+    out = tmp_path_factory.mktemp("bench")
+    files = []
+    for k, man in enumerate((SlowRampSteer(ramp_time=40.0), ConstantDeceleration(decel=3.0),
+                             ConstantDeceleration(decel=6.0))):
+        d = out / f"{k}-{man.name}"
+        d.mkdir()
+        _virtual(man, "PID", pals, d, None, free_loopback_port())
+        files += sorted(d.glob("*.mcap"))
+    return files
+
+
+@pytest.mark.slow
+def test_fit_from_the_daemons_telemetry_matches_the_truth_fit(bench_recordings, tmp_path):
+    stripped = []
+    for k, f in enumerate(bench_recordings):
+        stripped.append(tmp_path / f"vehicle-{k}.mcap")
+        strip(f, stripped[-1])
+    topics = {t.split("/", 3)[-1] for f in stripped for t, *_ in read_messages(f)}
+    assert {"telemetry/estimate", "telemetry/torque", "plant/manoeuvre"} <= topics
+    assert not topics & set(TRUTH_KEYS)
+    with pytest.raises(InputError, match="plant/truth"):
+        fit_recordings(stripped, source="truth")          # nothing of the truth is left to fit
+    rec = fit_recordings(stripped)
+    truth = fit_recordings(bench_recordings, source="truth")
+    diff = compare_fits(rec, truth)
+    print("\ntelemetry vs truth fit, relative model difference:",
+          {a: {c: f"{100 * v:.2f} %" for c, v in d.items()} for a, d in diff.items()})
+    assert max(max(d.values()) for d in diff.values()) < TOLERANCE
+    full = fit_recordings(bench_recordings)               # the same target, measured against the truth beside it
+    assert compare_fits(full, full["truth_fit"]) == diff
+    out = subprocess.run([PLANT_SIM, "fit", "--from", *map(str, stripped)], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "target: tyre-load changes from the daemon's telemetry" in out.stdout

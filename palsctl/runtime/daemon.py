@@ -138,10 +138,11 @@ class Daemon:
                 if failure is not None:
                     log.error("%s", cause, exc_info=failure)
                 node = self.node
+                decoded = {n: st.accepted for n, st in node.step.rx.states.items()}
                 log.info("stopped (%s) after %d cycles, %d overruns, telemetry offered %d, dropped %d, "
-                         "published %d; bus %s", cause, node.cycles, node.overruns, self.sink.offered,
+                         "published %d; bus %s; decoded %s", cause, node.cycles, node.overruns, self.sink.offered,
                          self.sink.dropped, self.telemetry.published if self.telemetry is not None else 0,
-                         self.port.counters())
+                         self.port.counters(), decoded)
             finally:
                 self._phase = "closing"
                 self.notifier.notify("STOPPING=1")

@@ -298,7 +298,8 @@ class ControlStep:
             "t_ns": t_ns, "ax_meas": m.accel_x, "ay_meas": m.accel_y,
             "ax_est": o.ax if o else math.nan, "ay_est": o.ay if o else math.nan,
             "roll": m.roll, "pitch": m.pitch, "roll_rate": m.roll_rate, "pitch_rate": m.pitch_rate,
-            "yaw_rate": m.yaw_rate, "speed": m.vehicle_speed}))
+            "yaw_rate": m.yaw_rate, "speed": m.vehicle_speed,
+            "ride_height": [m.height_fl, m.height_fr, m.height_rl, m.height_rr]}))
         out.append(("telemetry/torque", {
             "t_ns": t_ns, "ff": list(o.ff) if o else [0.0] * 4, "pid": list(o.pid) if o else [0.0] * 4,
             "arb": list(o.arb) if o else [0.0] * 4,

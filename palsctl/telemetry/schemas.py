@@ -78,7 +78,9 @@ SCHEMAS = {
         "roll_rate": num("rad/s", "roll rate"),
         "pitch_rate": num("rad/s", "pitch rate"),
         "yaw_rate": num("rad/s", "yaw rate, left positive"),
-        "speed": num("m/s", "vehicle speed")}, ["ay_meas", "ay_est", "roll", "pitch"]),
+        "speed": num("m/s", "vehicle speed"),
+        "ride_height": corners("m", "suspension compression from design height (Ride_Height), compression "
+                               "positive")}, ["ay_meas", "ay_est", "roll", "pitch"]),
     "telemetry/torque": _obj("pals.Torque", "low-speed-shaft rocker torques, positive pushes the body up", {
         "ff": corners("N m", "feedforward part of the proposal"),
         "pid": corners("N m", "PID part of the proposal"),

@@ -245,52 +245,203 @@ def write(doc: dict, path: Path) -> None:
 # --- refit from recorded drives (plant-sim fit --from) -------------------------------
 
 CORNERING, BRAKING = "steady-state-cornering", "constant-deceleration"
+SOURCES = ("telemetry", "truth")
+TRUTH_KEYS = ("plant/truth",)       # what only a bench records: fit --source truth needs it
 
 
-def recorded_runs(paths) -> list[dict]:
-    """The bench runs in MCAP recordings: each ``plant/manoeuvre`` message starts
-    a run, whose ``plant/truth`` samples (the plant's true tyre loads; on a
-    vehicle, wheel-force transducers) follow it. Returns one dict per run:
-    the manoeuvre document and arrays t [s], fz [n, 4] [N], ax, ay [m/s^2]."""
+def tyre_loads(v: Vehicle, t, s, torque, ay):
+    """The four tyre vertical loads [N] of a drive from what a vehicle records: the
+    ride heights ``s`` [n, 4] (compression from design height [m]), the measured
+    rocker torques ``torque`` [n, 4] [N m] and the lateral acceleration ``ay`` [n]
+    [m/s^2] at times ``t`` [s]. Per corner, the quasi-static balance of the
+    unsprung mass:
+
+        F_z = F_strut(s, ds/dt) + beta(s) T + F_link + m_u g
+
+    * ``F_strut``: the suspension's own characteristic from the vehicle's design
+      data (suv.toml: wheel-rate spring with its design-height preload, the
+      damper curve on the ride-height rate, bump and rebound stops, the
+      anti-roll bar where the configuration has one): the plant's ``strut_force``;
+    * ``beta(s) T``: the rocker torque through the daemon's own leverage curve
+      (``palsctl.control.feedforward.VehicleFacts.beta``, the calibration's facts);
+    * ``F_link``: the vertical force the suspension links pass from the lateral tyre
+      force through the roll centre (geometric load transfer, -(F_y h_rc + M/2) / y),
+      with each axle's lateral force m ay (its static weight share: yaw balance in
+      steady cornering) split between its wheels in proportion to their loads, and
+      the axle's overturning couple M = sum F_z F_y / k_lat of the contact patches'
+      lateral shift (k_lat: the tyre's lateral carcass stiffness, its cornering
+      stiffness over its relaxation length).
+
+    Left out (the fit's steady windows keep them small; ``plant-sim fit --from``
+    prints the target's measured error when the recording also holds the plant's
+    truth): the unsprung masses' vertical inertia and the tyre's damping (zero
+    mean in a steady window), aero forces on the wheels (the body's downforce is
+    in the springs), and anti-dive / anti-lift geometry (this car has none:
+    ``chassis.pitch_centre_height`` = 0; a car with it needs the brake balance)."""
+    from palsctl.control.feedforward import VehicleFacts
+
+    from ..vehicle.layout import C_HRC, C_MU, C_Y, P_HPC
+    from ..vehicle.suspension import strut_force
+    from ..vehicle.tyre import lateral_carcass_stiffness
+
+    p = pack(v)
+    if p[P_HPC] != 0.0:
+        raise ValueError(f"tyre_loads has no anti-dive term; this vehicle's pitch centre is {p[P_HPC]} m high")
+    beta = VehicleFacts(**vehicle_facts(v)).beta
+    sdot = np.gradient(s, t, axis=0) if len(t) > 1 else np.zeros_like(s)
+    other = (1, 0, 3, 2)
+    f = np.empty_like(s)
+    for k in range(len(t)):
+        for i in range(4):
+            f[k, i] = (strut_force(p, i, s[k, i], sdot[k, i], s[k, other[i]]) + beta(s[k, i]) * torque[k, i]
+                       + p[C_MU + i] * G)
+    c = v.chassis
+    share = np.array([c.b_rear, c.b_rear, c.a_front, c.a_front]) / v.wheelbase
+    f_axle = v.total_mass * share * ay[:, None]           # [n, 4]: each corner's axle lateral force
+    y, h = p[C_Y:C_Y + 4], p[C_HRC:C_HRC + 4]
+    k_lat = lateral_carcass_stiffness(p)
+    fz = f
+    for _ in range(3):                                     # the split depends on the loads it changes
+        load = np.clip(fz, 0.0, None)
+        axle = np.repeat(load[:, 0::2] + load[:, 1::2], 2, axis=1)
+        fy = f_axle * load / np.where(axle > 0.0, axle, 1.0)
+        couple = np.repeat((load * fy)[:, 0::2] + (load * fy)[:, 1::2], 2, axis=1) / k_lat
+        fz = f - (fy * h + 0.5 * couple) / y
+    return fz
+
+
+def _series(rows, width: int) -> np.ndarray:
+    return np.array(rows, dtype=float).reshape(-1, width)
+
+
+def recorded_runs(paths, v: Vehicle | None = None) -> list[dict]:
+    """The runs in MCAP recordings: each ``plant/manoeuvre`` message starts a run
+    (its name, windows and parameters: how a vehicle's test driver would log the
+    manoeuvre); the samples that follow it belong to it. Per run, one dict with
+    the manoeuvre document and two sources of t [s] (from the run's start), fz
+    [n, 4] [N], ax, ay [m/s^2]:
+
+    * ``telemetry``: what the daemon publishes, as any vehicle records it --
+      ax, ay from the IMU with gravity removed by the attitude
+      (``palsctl.control.inputs.kinematic_accelerations``, the daemon's own),
+      fz from ``tyre_loads`` on the ride heights (``telemetry/estimate``) and the
+      measured torques (``telemetry/torque``), joined on t_ns;
+    * ``truth``: the plant's true tyre loads and CG accelerations
+      (``plant/truth``, a bench only), or None when the file has none."""
+    from types import SimpleNamespace
+
+    from palsctl.control.inputs import kinematic_accelerations
     from palsctl.telemetry.recorder import read_messages
 
+    v = v or load_vehicle("pals")
     runs: list = []
     for path in paths:
         for topic, _, _, data in read_messages(path):
-            if topic.endswith("/plant/manoeuvre"):
-                runs.append({"manoeuvre": json.loads(data), "rows": [], "file": str(path)})
-            elif topic.endswith("/plant/truth") and runs:
+            key = topic.split("/", 3)[-1] if topic.count("/") >= 3 else topic
+            if key == "plant/manoeuvre":
+                doc = json.loads(data)
+                runs.append({"manoeuvre": doc, "t0": doc.get("t_ns", 0), "file": str(path),
+                             "truth": [], "estimate": {}, "torque": {}})
+            elif not runs:
+                continue
+            elif key == "plant/truth":
                 d = json.loads(data)
-                runs[-1]["rows"].append((d["t_ns"] / 1e9, *d["fz"], d["ax"], d["ay"]))
+                runs[-1]["truth"].append((d["t_ns"], *d["fz"], d["ax"], d["ay"]))
+            elif key == "telemetry/estimate":
+                d = json.loads(data)
+                if d.get("ride_height") is not None:
+                    runs[-1]["estimate"][d["t_ns"]] = d
+            elif key == "telemetry/torque":
+                d = json.loads(data)
+                runs[-1]["torque"][d["t_ns"]] = d["measured"]
     out = []
     for r in runs:
-        a = np.array(r["rows"], dtype=float).reshape(-1, 7)
-        out.append({"manoeuvre": r["manoeuvre"], "file": r["file"], "t": a[:, 0], "fz": a[:, 1:5],
-                    "ax": a[:, 5], "ay": a[:, 6]})
+        truth = None
+        if r["truth"]:
+            a = _series(r["truth"], 7)
+            truth = {"t": (a[:, 0] - r["t0"]) / 1e9, "fz": a[:, 1:5], "ax": a[:, 5], "ay": a[:, 6]}
+        rows = []
+        for t_ns in sorted(set(r["estimate"]) & set(r["torque"])):
+            e, tq = r["estimate"][t_ns], r["torque"][t_ns]
+            vals = [e.get("ax_meas"), e.get("ay_meas"), e.get("roll"), e.get("pitch"), *e["ride_height"], *tq]
+            if all(isinstance(x, (int, float)) for x in vals):
+                rows.append((t_ns, *vals))
+        a = _series(rows, 13)
+        t = (a[:, 0] - r["t0"]) / 1e9
+        acc = np.array([kinematic_accelerations(SimpleNamespace(accel_x=x, accel_y=y, roll=ro, pitch=pi))
+                        for x, y, ro, pi in a[:, 1:5]]).reshape(-1, 2)
+        telemetry = {"t": t, "ax": acc[:, 0], "ay": acc[:, 1],
+                     "fz": tyre_loads(v, t, a[:, 5:9], a[:, 9:13], acc[:, 1]) if len(t) else np.zeros((0, 4))}
+        out.append({"manoeuvre": r["manoeuvre"], "file": r["file"], "telemetry": telemetry, "truth": truth})
     return out
 
 
-def fit_recordings(paths) -> dict:
-    """The compensation fit (``fit_compensation``) on recorded bench drives: the
-    steady-state cornering run(s) and the constant-deceleration runs."""
+def _fit_runs(corner, brake, source: str) -> dict:
+    samples = [cornering_samples(r[source]["t"], r[source]["fz"], r[source]["ay"],
+                                 r["manoeuvre"]["parameters"]["t_start"]) for r in corner]
+    points = [braking_point(r[source]["t"], r[source]["fz"], r[source]["ax"], r["manoeuvre"]["parameters"]["t_brake"],
+                            r["manoeuvre"]["windows"]["braking"]) for r in brake]
+    fit = fit_compensation(np.concatenate([s[0] for s in samples]), np.concatenate([s[1] for s in samples]),
+                           np.array([p[0] for p in points]), np.array([p[1] for p in points]))
+    return {"samples": samples, "points": points, **fit}
+
+
+def fit_recordings(paths, source: str = "telemetry") -> dict:
+    """The compensation fit (``fit_compensation``) on recorded drives -- the
+    steady-state cornering run(s) and the constant-deceleration runs -- from the
+    daemon's telemetry (``source="telemetry"``: what a vehicle records) or the
+    bench's plant truth (``"truth"``). When the recording also holds the truth,
+    ``target_error`` gives the telemetry target's error against it over the same
+    samples (per axis and corner, RMS and largest [N]) and ``truth_fit`` the fit
+    on the truth."""
     from ..errors import InputError
 
+    if source not in SOURCES:
+        raise InputError(f"--source: {source!r} not one of {', '.join(SOURCES)}")
     runs = recorded_runs(paths)
-    corner = [r for r in runs if r["manoeuvre"]["name"] == CORNERING and len(r["t"])]
-    brake = [r for r in runs if r["manoeuvre"]["name"] == BRAKING and len(r["t"])]
+
+    def usable(r, name):
+        return r["manoeuvre"]["name"] == name and r[source] is not None and len(r[source]["t"]) > 0
+
+    corner = [r for r in runs if usable(r, CORNERING)]
+    brake = [r for r in runs if usable(r, BRAKING)]
     if not corner or len(brake) < 2:
         found = ", ".join(sorted({r["manoeuvre"]["name"] for r in runs})) or "no plant/manoeuvre message"
+        what = ("the daemon's telemetry (telemetry/estimate with ride_height, telemetry/torque)"
+                if source == "telemetry" else "the plant's truth (plant/truth)")
         raise InputError(f"fit --from needs a recorded {CORNERING} run and at least two {BRAKING} runs "
-                         f"(bench runs recorded with plant truth); found: {found}")
-    samples = [cornering_samples(r["t"], r["fz"], r["ay"], r["manoeuvre"]["parameters"]["t_start"]) for r in corner]
-    ay = np.concatenate([s[0] for s in samples])
-    dfy = np.concatenate([s[1] for s in samples])
-    points = [braking_point(r["t"], r["fz"], r["ax"], r["manoeuvre"]["parameters"]["t_brake"],
-                            r["manoeuvre"]["windows"]["braking"]) for r in brake]
-    ax = np.array([p[0] for p in points])
-    dfx = np.array([p[1] for p in points])
-    return {"runs": [f"{r['manoeuvre']['name']} ({len(r['t'])} samples, {r['file']})" for r in corner + brake],
-            **fit_compensation(ay, dfy, ax, dfx)}
+                         f"with {what}; found: {found}")
+    out = {"source": source,
+           "runs": [f"{r['manoeuvre']['name']} ({len(r[source]['t'])} samples, {r['file']})" for r in corner + brake]}
+    fit = _fit_runs(corner, brake, source)
+    out.update({k: fit[k] for k in ("ay", "ax")})
+    if source == "telemetry" and all(r["truth"] is not None for r in corner + brake):
+        truth = _fit_runs(corner, brake, "truth")
+        out["truth_fit"] = {k: truth[k] for k in ("ay", "ax")}
+        out["target_error"] = target_error(corner, fit, truth)
+    return out
+
+
+def target_error(corner, fit: dict, truth: dict) -> dict:
+    """The telemetry target against the plant's truth on the same drives, per
+    axis and corner [N]: the cornering samples' load changes compared at the
+    truth's times (the truth binned onto the telemetry's ay by interpolation in
+    time), and the braking points' steady means."""
+    out = {"ay": {}, "ax": {}}
+    errs = []
+    for r, (ay_t, df_t) in zip(corner, fit["samples"]):
+        tt, tr = r["telemetry"], r["truth"]
+        t_start = r["manoeuvre"]["parameters"]["t_start"]
+        m = (tt["t"] > t_start + 1.0) & (np.cumsum(tt["ay"] > AY_MAX) == 0)
+        base = tr["fz"][(tr["t"] > 0.5) & (tr["t"] < t_start)].mean(axis=0)
+        ref = np.column_stack([np.interp(tt["t"][m], tr["t"], tr["fz"][:, i]) for i in range(4)]) - base
+        errs.append(df_t - ref)
+    e = np.concatenate(errs)
+    dp = np.array([p[1] for p in fit["points"]]) - np.array([p[1] for p in truth["points"]])
+    for i, c in enumerate(CORNERS):
+        out["ay"][c] = {"rms_N": float(np.sqrt(np.mean(e[:, i] ** 2))), "max_N": float(np.max(np.abs(e[:, i])))}
+        out["ax"][c] = {"rms_N": float(np.sqrt(np.mean(dp[:, i] ** 2))), "max_N": float(np.max(np.abs(dp[:, i])))}
+    return out
 
 
 def compare_fits(recorded: dict, batch: dict, points: int = 200) -> dict:
