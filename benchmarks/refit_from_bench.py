@@ -1,8 +1,9 @@
 """Issue 12 item 7 end to end: record the fit's drives on the bench (palsctl in
 PID mode closing the loop with the plant node over CAN, lockstep; the recorder
-takes the plant's true tyre loads from pals/<vid>/plant/truth), refit with
-`plant-sim fit --from`, and compare with the batch fit shipped in
-palsctl/data/calibration.json. Prints the per-corner model difference; asserts
+takes the daemon's telemetry and the plant's true tyre loads from
+pals/<vid>/plant/truth), refit with `plant-sim fit --from` (the daemon's
+telemetry; it prints the target's error against the truth beside it), and
+compare with the batch fit shipped in palsctl/data/calibration.json. Prints the per-corner model difference; asserts
 nothing. Long: the ISO 4138 cornering is 401 s of simulated time.
 
   .venv/bin/python benchmarks/refit_from_bench.py [--transport virtual] [--out runs/refit]
