@@ -83,13 +83,14 @@ class FoxgloveBridge:
         import zenoh
 
         key = str(sample.key_expr)
-        vid = key.split("/")[1]
+        vid, who = key.split("/")[1], key.rsplit("/", 1)[-1]       # pals/<vid>/alive/<palsctl | recorder | ...>
+        what = "daemon" if who == "palsctl" else who
         if sample.kind == zenoh.SampleKind.DELETE:
-            log.warning("%s: daemon gone (liveliness token dropped)", key)
-            self.server.publish_status(f"palsctl on {vid}: daemon gone", self._warning, f"alive-{vid}")
+            log.warning("%s: %s gone (liveliness token dropped)", key, what)
+            self.server.publish_status(f"{who} on {vid}: {what} gone", self._warning, f"alive-{vid}-{who}")
         else:
-            log.info("%s: daemon alive", key)
-            self.server.remove_status([f"alive-{vid}"])
+            log.info("%s: %s alive", key, what)
+            self.server.remove_status([f"alive-{vid}-{who}"])
 
     def app_url(self) -> str:
         return self.server.app_url() or f"ws://127.0.0.1:{self.port}"
