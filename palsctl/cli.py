@@ -328,9 +328,13 @@ def cmd_replay(args) -> int:
     from .bus.transport import BusConfig, make_bus
 
     cfg = cfgmod.load(args.config)
+    bus_cfg = BusConfig(args.interface or cfg.bus.interface, args.channel or cfg.bus.channel, cfg.bus.bitrate)
+    if bus_cfg.interface == "virtual":
+        raise ConfigError("replay onto the virtual bus reaches nothing outside this process: --daemon, or a "
+                          "bus another process shares (--interface socketcan --channel vcan0)")
     if args.wait_for:
         rp.wait_for_daemon(args.wait_for)
-    bus = make_bus(BusConfig(args.interface or cfg.bus.interface, args.channel or cfg.bus.channel, cfg.bus.bitrate))
+    bus = make_bus(bus_cfg)
     try:
         sent = rp.replay(codec, bus, args.log, args.speed)
     finally:

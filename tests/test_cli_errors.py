@@ -86,6 +86,8 @@ CASES = {
                              "palsctl replay: error: argument LOG: {tmp}/bus.log: no such file"),
     "replay --daemon onto a given bus": (("replay", "/dev/null", "--daemon", "--channel", "vcan0"),
                                          "palsctl: error: --daemon starts its own daemon on a private bus"),
+    "replay onto the virtual bus": (("replay", "/dev/null"),
+                                    "palsctl: error: replay onto the virtual bus reaches nothing outside this process"),
     "replay at speed 0": (("replay", "/dev/null", "--speed", "0"),
                           "palsctl replay: error: argument --speed: "),
 }
