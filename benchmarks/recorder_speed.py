@@ -43,23 +43,30 @@ def main() -> None:
         cfg.write_text(f'[bus]\nchannel = "recbench"\n[telemetry]\nlisten = ["tcp/127.0.0.1:{port}"]\n'
                        f'rate_hz = 500\nqueue_size = 4096\n')
         d = subprocess.Popen([str(bindir / "palsctl"), "run", "--config", str(cfg)], stderr=subprocess.PIPE, text=True)
-        time.sleep(2.0)
-        r = subprocess.Popen([str(bindir / "palsctl"), "record", "--connect", f"tcp/127.0.0.1:{port}",
-                              "--out", tmp, "--seconds", str(args.seconds)], stdout=subprocess.PIPE,
-                             stderr=subprocess.DEVNULL, text=True)
-        peak, first = 0.0, None
-        t0 = time.monotonic()
-        while r.poll() is None:
-            time.sleep(1.0)
-            m = rss_mb(r.pid)
-            peak = max(peak, m)
-            if first is None and time.monotonic() - t0 > 10:
-                first = m
-        out, _ = r.communicate()
-        d.send_signal(signal.SIGTERM)
-        _, err = d.communicate(timeout=30)
-        info = json.loads(out.strip().splitlines()[-1])
-        size = sum(Path(f).stat().st_size for f in info["files"]) / 2**20
+        r = None
+        try:
+            time.sleep(2.0)
+            r = subprocess.Popen([str(bindir / "palsctl"), "record", "--connect", f"tcp/127.0.0.1:{port}",
+                                  "--out", tmp, "--seconds", str(args.seconds)], stdout=subprocess.PIPE,
+                                 stderr=subprocess.DEVNULL, text=True)
+            peak, first = 0.0, None
+            t0 = time.monotonic()
+            while r.poll() is None:
+                time.sleep(1.0)
+                m = rss_mb(r.pid)
+                peak = max(peak, m)
+                if first is None and time.monotonic() - t0 > 10:
+                    first = m
+            out, _ = r.communicate()
+            d.send_signal(signal.SIGTERM)
+            _, err = d.communicate(timeout=30)
+            info = json.loads(out.strip().splitlines()[-1])
+            size = sum(Path(f).stat().st_size for f in info["files"]) / 2**20
+        finally:                      # Ctrl-C: no daemon or recorder left behind
+            for p in (r, d):
+                if p is not None and p.poll() is None:
+                    p.terminate()
+                    p.wait(timeout=30)
         from palsctl.telemetry.recorder import read_messages
         last, missing = {}, 0
         for f in info["files"]:
