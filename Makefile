@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	@echo "make: creating $(VENV) and installing pals[sim,tools,test] from the package registry:"
 	@echo "      numpy, scipy, numba, matplotlib, distributed, python-can, cantools, eclipse-zenoh, mcap,"
-	@echo "      foxglove-sdk, pyarrow, rich, pytest, ... (once; about 7 min on 2 busy cores: 6 min 46 s at load 16-23)"
+	@echo "      foxglove-sdk, pyarrow, rich, pytest, ... (once; 1-7 min on 2 shared cores: 68 s at load 4, 6 min 46 s at load 16-23)"
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[sim,tools,test]'
