@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from palsctl.control.controller import Controller, TorqueLimits
+from palsctl.control.gate import GatedLaw
 from palsctl.control.feedforward import default_calibration_path, load_calibration
 from plant_sim.scenarios.manoeuvres import make_fishhook
 from plant_sim.vehicle.params import load_vehicle
@@ -26,7 +27,7 @@ def main() -> None:
     cal = load_calibration(default_calibration_path(), "pals-suv")
     cases = [("PID", "kalman")] + [(mode, src) for mode in ("FF_PID", "FF_SS_PID") for src in ("kalman", "driver")]
     for mode, source in cases:
-        c = Controller(mode, cal, TorqueLimits(), accel_source=source)
+        c = GatedLaw(Controller(mode, cal, accel_source=source), TorqueLimits())
         times = []
         for _ in range(5):
             c.reset()

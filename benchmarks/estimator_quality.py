@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from palsctl.control.controller import Controller, TorqueLimits
+from palsctl.control.gate import GatedLaw
 from palsctl.control.feedforward import default_calibration_path, load_calibration
 from palsctl.control.inputs import kinematic_accelerations
 from palsctl.estimation.kalman import from_calibration
@@ -40,7 +41,7 @@ def first_crossing(t, y, level):
 
 
 def evaluate(cal, man, seed):
-    rec = MeasurementLog(Controller("FF_PID", cal, TorqueLimits()))
+    rec = MeasurementLog(GatedLaw(Controller("FF_PID", cal), TorqueLimits()))
     r = simulate(load_vehicle("pals"), man, controller=rec, seed=seed)
     t = np.array([s[0] for s in rec.samples])
     n = len(t)

@@ -78,8 +78,9 @@ if such frames persist the message goes stale like a silent one. Every
 transition, rung change, latch and refused mode request is an event with a
 reason. Pure: time and health are passed in.
 
-``gate`` is the last word on every torque command: non-finite -> zero (and a
-fault), the supervisor's ramp scale, the per-corner limits and the rate limit.
+``control.gate.gate`` is the last word on every torque command: non-finite ->
+zero (and a fault), the supervisor's ramp scale, the per-corner limits and the
+rate limit.
 """
 
 from __future__ import annotations
@@ -454,25 +455,3 @@ class Supervisor:
             self._pending.append(Event(t, level, f"state {self.state.name} -> {state.name}: {reason}"))
             self.state = state
 
-
-def gate(proposed, scale: float, limits, last, max_step: float) -> tuple[tuple, bool]:
-    """The last word on the torque [N m], per corner: a non-finite proposal is
-    taken as zero (and reported: ``ok`` False), scaled by the supervisor's ramp
-    (0..1), moved at most ``max_step`` from the ``last`` gated command (the
-    rate limit times the nominal period, never more after a stall) and clamped to the configured limits (which
-    never exceed the actuators' rated peak, the calibration's; they hold even against ``last``). Returns
-    (torques, ok)."""
-    ok = True
-    if not 0.0 <= scale <= 1.0:          # NaN included
-        scale, ok = 0.0, False
-    out = []
-    for i in range(4):
-        v = proposed[i]
-        if not math.isfinite(v):
-            v, ok = 0.0, False
-        v *= scale
-        p = last[i]
-        v = p + max_step if v > p + max_step else p - max_step if v < p - max_step else v
-        lim = limits[i]
-        out.append(lim if v > lim else -lim if v < -lim else v)
-    return tuple(out), ok

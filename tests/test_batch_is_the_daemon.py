@@ -17,6 +17,6 @@ def test_the_batch_holds_the_daemons_rungs(mode):
     cfg = Config()
     daemon = ControlStep(cfg, load_calibration_for(cfg), None)
     batch = BatchController(cfg, mode=mode).step
-    assert sorted(batch.controllers) == sorted(daemon.controllers)
-    assert batch.controllers.get("VIRTUAL_ARB") is not None
+    assert sorted(batch.laws) == sorted(daemon.laws)
+    assert batch.laws.get("VIRTUAL_ARB") is not None
     assert batch.estimator is not None

@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from palsctl.control.controller import MODES, Controller, TorqueLimits
+from palsctl.control.gate import GatedLaw
 from palsctl.control.feedforward import (CalibrationError, default_calibration_path, load_calibration,
                                          parse_calibration)
 from palsctl.control.gains import DEFAULT, GAIN_SETS, TABLE_II, TUNED, PID, AttitudeGains
@@ -21,6 +22,11 @@ def inputs(**kw):
     base.update(accel_z=9.81, vehicle_speed=27.0)
     base.update(kw)
     return ControllerInputs(**base)
+
+
+def gated(law, limits=TorqueLimits()):
+    """The law behind the gate (full scale, its own clock): ``update(m, t)``."""
+    return GatedLaw(law, limits)
 
 
 def p_only(kp_pitch=0.0, kp_roll=0.0):
@@ -47,7 +53,7 @@ def test_a_mode_without_gains_is_refused_not_given_another_modes():
     only_pid = {"PID": TUNED["PID"]}
     with pytest.raises(ValueError, match="no gains for mode FF_PID"):
         Controller("FF_PID", CAL, gains=only_pid)
-    assert Controller("OFF", gains=only_pid).update(inputs(roll=0.1), 0.0).total == (0.0,) * 4
+    assert gated(Controller("OFF", gains=only_pid)).update(inputs(roll=0.1), 0.0).total == (0.0,) * 4
 
 
 def test_the_d_filter_frequency_is_the_gain_sets():
@@ -55,7 +61,7 @@ def test_the_d_filter_frequency_is_the_gain_sets():
     d_filter_hz: after one 2 ms period, 1 - exp(-2 pi f dt) of it."""
     for f in (30.0, 100.0):
         g = {"PID": AttitudeGains(PID(0, 0, 0, f), PID(0, 0, 100.0, f))}
-        c = Controller("PID", gains=g, limits=TorqueLimits((273.0,) * 4, rate=1e9))
+        c = gated(Controller("PID", gains=g), TorqueLimits((273.0,) * 4, rate=1e9))
         c.update(inputs(), 0.0)
         out = c.update(inputs(roll_rate=1.0), 0.002)
         assert -out.pid[0] == pytest.approx(100.0 * (1 - math.exp(-2 * math.pi * f * 0.002)), rel=1e-9)
@@ -63,7 +69,7 @@ def test_the_d_filter_frequency_is_the_gain_sets():
 
 def test_roll_signs_of_eq18():
     """Right side down (roll > 0): pull the left corners down, push the right up."""
-    c = Controller("PID", gains=p_only(kp_roll=1000.0))
+    c = gated(Controller("PID", gains=p_only(kp_roll=1000.0)))
     t = c.update(inputs(roll=0.01), 0.0).total
     assert t[0] == pytest.approx(-10.0) and t[1] == pytest.approx(10.0)
     assert t[2] == pytest.approx(-10.0) and t[3] == pytest.approx(10.0)
@@ -71,7 +77,7 @@ def test_roll_signs_of_eq18():
 
 def test_pitch_signs_of_eq17():
     """Nose down (pitch < 0, braking): lift the front, pull the rear down."""
-    c = Controller("PID", gains=p_only(kp_pitch=1000.0))
+    c = gated(Controller("PID", gains=p_only(kp_pitch=1000.0)))
     t = c.update(inputs(pitch=-0.01), 0.0).total
     assert t[0] == t[1] == pytest.approx(10.0)
     assert t[2] == t[3] == pytest.approx(-10.0)
@@ -79,11 +85,11 @@ def test_pitch_signs_of_eq17():
 
 def test_integral_does_not_wind_up_against_the_limit():
     lim = TorqueLimits((50.0,) * 4, rate=1e6)
-    c = Controller("PID", limits=lim, gains={"PID": AttitudeGains(PID(0, 0, 0), PID(0, 10000.0, 0))})
+    c = gated(Controller("PID", gains={"PID": AttitudeGains(PID(0, 0, 0), PID(0, 10000.0, 0))}), lim)
     for k in range(500):                                   # 1 s of 2 deg roll: saturated early
         out = c.update(inputs(roll=math.radians(2.0)), k * 0.002)
-    assert out.total[0] == -50.0 and out.saturated[0] == -1
-    assert abs(c.pid.integral[2]) * 10000.0 < 60.0, "integrator stopped near the limit"
+    assert out.total[0] == -50.0 and c.saturated[0] == -1, "the gate saturates and says so"
+    assert abs(c.law.pid.integral[2]) * 10000.0 < 60.0, "integrator stopped near the limit (the gate's flags)"
     for k in range(500, 600):                              # error reverses: leaves saturation at once
         out = c.update(inputs(roll=math.radians(-2.0)), k * 0.002)
     assert out.total[0] > -50.0
@@ -95,7 +101,7 @@ def test_integral_does_not_wind_up_against_the_limit():
        st.sampled_from(["PID", "FF_PID", "FF_SS_PID"]))
 def test_output_never_exceeds_limits_or_slew(seq, mode):
     lim = TorqueLimits((166.0, 166.0, 165.0, 165.0), rate=5000.0)
-    c = Controller(mode, CAL, lim)
+    c = gated(Controller(mode, CAL), lim)
     prev = (0.0,) * 4
     for k, (roll, pitch, rate, ay, ax) in enumerate(seq):
         out = c.update(inputs(roll=roll, pitch=pitch, roll_rate=rate, accel_y=ay, accel_x=ax,
@@ -108,16 +114,16 @@ def test_output_never_exceeds_limits_or_slew(seq, mode):
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_non_finite_inputs_never_reach_the_output(bad):
-    c = Controller("FF_PID", CAL, TorqueLimits(rate=10000.0))
+    c = gated(Controller("FF_PID", CAL), TorqueLimits(rate=10000.0))
     for k in range(50):
         c.update(inputs(roll=0.05, steering_wheel_angle=0.5), k * 0.002)
-    integral = list(c.pid.integral)
+    integral = list(c.law.pid.integral)
     before = c.last[0]
     out = c.update(inputs(roll=bad), 0.1)
     assert not out.valid
     assert all(math.isfinite(x) for x in out.total)
     assert abs(out.total[0]) == pytest.approx(max(abs(before) - 20.0, 0.0))   # ramps towards zero
-    assert c.pid.integral == integral
+    assert c.law.pid.integral == integral
 
 
 def test_limits_are_validated():
@@ -133,8 +139,8 @@ def test_limits_are_validated():
 def test_feedforward_needs_a_calibration():
     with pytest.raises(CalibrationError, match="mode FF_PID needs a valid calibration"):
         Controller("FF_PID")
-    assert Controller("PID").update(inputs(), 0.0).valid
-    assert Controller("OFF").update(inputs(roll=0.1), 0.0).total == (0.0,) * 4
+    assert gated(Controller("PID")).update(inputs(), 0.0).valid
+    assert gated(Controller("OFF")).update(inputs(roll=0.1), 0.0).total == (0.0,) * 4
 
 
 def _doc():
@@ -185,7 +191,7 @@ def test_steady_state_model_is_eqs_3_to_5():
 
 
 def test_feedforward_torque_is_load_over_beta():
-    c = Controller("FF_SS_PID", CAL, TorqueLimits((273.0,) * 4, rate=1e9), accel_source="imu")
+    c = gated(Controller("FF_SS_PID", CAL, accel_source="imu"), TorqueLimits((273.0,) * 4, rate=1e9))
     out = c.update(inputs(accel_y=3.0, height_fr=0.02), 0.0)
     df = CAL.steady_state.delta_fz(*kinematic_accelerations(inputs(accel_y=3.0)), 27.0)
     assert out.ff[1] == pytest.approx(df[1] / CAL.facts.beta(0.02))
@@ -223,9 +229,9 @@ def test_shipped_config_daemon_defaults_and_study_share_gains_and_limits():
     from palsctl.control.gains import TABLE_II
     for mode in ("PID", "FF_PID"):
         for c in (study_controller(mode), make_controller(mode)):     # the study's; the bench's and campaigns'
-            assert c.step.controllers[mode].pid.gains == DEFAULT[mode] and c.step.limits == TorqueLimits()
+            assert c.step.laws[mode].pid.gains == DEFAULT[mode] and c.step.limits == TorqueLimits()
             assert c.config.control.mode == mode
             assert replace(c.config, control=replace(c.config.control, mode=Config().control.mode)) == Config()
         paper = study_controller(mode, gains=TABLE_II, limit=166.0)   # the study's comparisons override both
-        assert paper.step.controllers[mode].pid.gains == TABLE_II[mode]
+        assert paper.step.laws[mode].pid.gains == TABLE_II[mode]
         assert paper.step.limits.torque == (166.0,) * 4

@@ -90,6 +90,6 @@ def test_batch_controller_runs_the_shipped_defaults():
     from palsctl.runtime.batch import BatchController
     b = BatchController(mode="FF_PID")
     assert b.step.limits.torque == tuple(load(ROOT / "systemd" / "palsctl.toml").limits.torque_nm)
-    assert b.mode == "FF_PID" and "FF_PID" in b.step.controllers
+    assert b.mode == "FF_PID" and "FF_PID" in b.step.laws
 
 

@@ -218,7 +218,7 @@ class Unhealthy:
 
 
 def _nan_controller(rig):
-    ctl = rig.node.step.controllers["FF_PID"]
+    ctl = rig.node.step.laws["FF_PID"]
     update = ctl.update
 
     def nan_update(*a, **kw):

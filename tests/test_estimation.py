@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from palsctl.config import parse
-from palsctl.control.controller import Controller, TorqueLimits
+from palsctl.control.controller import Controller, LawInputs, TorqueLimits
+from palsctl.control.gate import GatedLaw
 from palsctl.control.feedforward import default_calibration_path, load_calibration
 from palsctl.control.inputs import kinematic_accelerations
 from palsctl.estimation.kalman import AccelerationKF, from_calibration
@@ -42,7 +43,7 @@ def step_steer():
     from plant_sim.vehicle.params import load_vehicle
     from plant_sim.sim import MeasurementLog, simulate
 
-    rec = MeasurementLog(Controller("FF_PID", CAL, TorqueLimits((273.0,) * 4)))
+    rec = MeasurementLog(GatedLaw(Controller("FF_PID", CAL), TorqueLimits((273.0,) * 4)))
     r = simulate(load_vehicle("pals"), StepSteer(hold=1.5), controller=rec, seed=2)
     return r, rec.samples
 
@@ -75,7 +76,7 @@ def replays(step_steer):
 
     runs = {"step steer": step_steer[1]}
     for name, man in (("fishhook 50 mph", make_fishhook(50)), ("acceleration-braking", AccelerationBraking())):
-        rec = MeasurementLog(Controller("FF_PID", CAL, TorqueLimits((273.0,) * 4)))
+        rec = MeasurementLog(GatedLaw(Controller("FF_PID", CAL), TorqueLimits((273.0,) * 4)))
         simulate(load_vehicle("pals"), man, controller=rec, seed=3)
         runs[name] = rec.samples
     return runs
@@ -131,8 +132,8 @@ def test_divergence_resets_reports_unhealthy_and_settles_again():
 
 
 def test_a_nan_estimate_adds_no_feedforward():
-    c = Controller("FF_PID", CAL, TorqueLimits((273.0,) * 4, rate=1e9))
-    out = c.update(measurements(vehicle_speed=25.0), 0.0, accel=(math.nan, math.nan))
+    c = Controller("FF_PID", CAL)
+    out = c.update(LawInputs(measurements(vehicle_speed=25.0), (math.nan, math.nan)), 0.002)
     assert out.ff == (0.0,) * 4 and all(math.isfinite(x) for x in out.total)
 
 
@@ -165,7 +166,7 @@ def test_kalman_source_runs_in_the_node_every_cycle():
     try:
         node = make_node(cfg, a, NullSink(), CAL)
         kf = node.step.estimator
-        assert isinstance(kf, AccelerationKF) and node.step.controllers["FF_PID"].estimator is kf
+        assert isinstance(kf, AccelerationKF) and node.step.laws["FF_PID"].estimator is kf
         calls = []
         update = kf.update
         kf.update = lambda m, t: calls.append(t) or update(m, t)

@@ -123,8 +123,8 @@ def test_a_late_command_drops_the_torque_and_repeated_ones_latch_onto_the_virtua
         r.gap = 0.030                                        # beyond the 20 ms timeout: the actuators sit at zero
         late.append(r.k * DT)
         r.step(CAR, 1)
-        assert r.node.decision.mode == "VIRTUAL_ARB" and max(map(abs, r.node.torque)) <= 20.0 + 1e-9
-        r.step(CAR, 15)
+        assert r.node.decision.mode == "VIRTUAL_ARB" and max(map(abs, r.node.torque)) <= 6.0 + 1e-9
+        r.step(CAR, 25)             # back from zero at the bar's rung's own rate (3000 N m/s: 6 N m a frame)
         assert r.node.decision.mode == "VIRTUAL_ARB" and r.node.torque == pytest.approx(held, abs=1.0)
         r.reader.port.send("Controller_Mode_Request", {"RequestedMode": MODE["FF_PID"]})
         r.step(CAR, 60)

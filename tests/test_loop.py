@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from palsctl.control.controller import Controller, TorqueLimits
+from palsctl.control.gate import GatedLaw
 from palsctl.control.gains import DEFAULT, PER_DEG, TABLE_II
 from plant_sim.errors import InputError
 from plant_sim.sim import simulate
@@ -46,7 +47,7 @@ def test_identified_loop_predicts_the_closed_loop(plants):
     15 %; this checks the identification and the controller model together)."""
     f, amp = 2.0, 20.0
     pattern = AXES["roll"][0]
-    ctrl = Controller("PID", limits=TorqueLimits((273.0,) * 4, rate=1e9))
+    ctrl = GatedLaw(Controller("PID"), TorqueLimits((273.0,) * 4, rate=1e9))
 
     class Disturbed:
         def update(self, m, t):

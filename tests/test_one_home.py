@@ -104,15 +104,15 @@ def period_4ms(monkeypatch):
 
 
 def test_every_law_takes_the_configurations_period(period_4ms):
-    from palsctl.control.controller import Controller, TorqueLimits
+    from palsctl.control.controller import Controller
     from palsctl.control.feedforward import default_calibration_path, load_calibration
-    from palsctl.control.virtual_arb import VirtualAntiRollBar
+    from palsctl.control.gate import GatedLaw
     from palsctl.estimation.kalman import from_calibration
     cal = load_calibration(default_calibration_path(), "pals-suv")
     assert Controller("PID").dt == period_4ms
     assert Controller("FF_PID", cal).estimator.dt == period_4ms
     assert from_calibration(cal).dt == period_4ms
-    assert VirtualAntiRollBar(cal.facts, TorqueLimits(), 100.0).dt == period_4ms
+    assert GatedLaw(Controller("PID")).period == period_4ms
 
 
 def test_the_simulator_runs_at_the_configured_period(period_4ms):

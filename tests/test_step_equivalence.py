@@ -97,7 +97,19 @@ def cycle(batch, m, t, can, requests, overruns):
     return torque, step.decision
 
 
-EXPLAINED: dict = {}
+# Differences the refactor made on purpose: (from, to [s], largest [N m], why). Everything else agrees
+# to 1e-9 N m, saturated stretches, ramps, SAFE ramp-outs, the stall and the corner's re-allocation included.
+EXPLAINED = (
+    (1.546, 1.548, 10.0, "the virtual bar's own slew (3000 N m/s from its first output, on its share of the "
+                         "crossfade) is the gate's now, on the command once the crossfade is over: two frames"),
+    (1.898, 1.934, 100.0, "PID -> FF_PID: the FF law's own slew from the handover's command (20 N m a frame on "
+                          "its share inside the crossfade, a second rate formula) is gone; the gate's holds"),
+    (5.500, 5.511, 10.0, "FF_PID -> PID: the same double slew in the crossfade"),
+    (5.511, 5.999, 0.02, "the PID's anti-windup read its own stale flags from its last run (2.8 s, all corners "
+                         "saturated) for 14 cycles after the handover; it reads the gate's flags of the previous "
+                         "cycle now, so its integral differs by 0.016 N m until the next handover (6.0 s)"),
+    (6.000, 6.036, 10.0, "PID -> FF_PID: the double slew in the crossfade again"),
+)
 
 
 @pytest.fixture(scope="module")
@@ -120,9 +132,13 @@ def test_the_step_gives_the_recorded_torques(golden):
     n = len(golden["torque"])
     assert len(got["torque"]) == n
     diff = np.max(np.abs(got["torque"] - golden["torque"]), axis=1)
-    bad = [k for k in np.nonzero(diff > 1e-9)[0] if k not in EXPLAINED]
-    assert not bad, (f"{len(bad)} cycles differ, first at t={golden['t_cycle'][bad[0]]:.3f}s: "
-                     f"{got['torque'][bad[0]]} vs {golden['torque'][bad[0]]}")
+    t = golden["t_cycle"]
+    allowed = np.full(n, 1e-9)
+    for t0, t1, bound, _ in EXPLAINED:
+        allowed[(t >= t0 - 1e-6) & (t <= t1 + 1e-6)] = bound
+    bad = np.nonzero(diff > allowed)[0]
+    assert not len(bad), (f"{len(bad)} cycles differ, first at t={t[bad[0]]:.3f}s: "
+                          f"{got['torque'][bad[0]]} vs {golden['torque'][bad[0]]}")
     for k in ("state", "rung", "faults"):
         assert np.array_equal(got[k], golden[k]), k
 

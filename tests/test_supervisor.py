@@ -7,7 +7,8 @@ from hypothesis import given, settings, strategies as st
 
 from palsctl.bus.receive import Health, MessageHealth
 from palsctl.contract import contract
-from palsctl.safety import WATCHED, State, Supervisor, gate
+from palsctl.control.gate import gate
+from palsctl.safety import WATCHED, State, Supervisor
 
 NAMES = tuple(WATCHED)
 LIMITS = (166.0, 166.0, 165.0, 165.0)
@@ -161,12 +162,14 @@ finite = st.floats(-400.0, 400.0)
 @given(st.lists(torque, min_size=4, max_size=4), st.floats(0.0, 1.0),
        st.lists(st.floats(-166.0, 166.0), min_size=4, max_size=4), st.floats(0.0, 50.0))
 def test_gate_bounds_every_command(proposed, scale, last, max_step):
-    out, ok = gate(proposed, scale, LIMITS, last, max_step)
+    out, ok, sat = gate(proposed, scale, LIMITS, last, max_step)
     assert ok == all(math.isfinite(p) for p in proposed)
-    for o, p, lim, prev in zip(out, proposed, LIMITS, last):
+    for o, p, lim, prev, s in zip(out, proposed, LIMITS, last, sat):
+        # saturation: the proposal beyond its limit, before the ramp's scale (the PID's anti-windup reads it)
+        assert s == (0 if not math.isfinite(p) or abs(p) <= lim else 1 if p > 0 else -1)
         assert math.isfinite(o) and abs(o) <= lim + 1e-9
         assert abs(o - prev) <= max_step + 1e-9 or abs(prev) > lim, "the rate limit is the gate's too"
-        target = 0.0 if not math.isfinite(p) else max(-lim, min(lim, p * scale))
+        target = 0.0 if not math.isfinite(p) else max(-lim, min(lim, p)) * scale     # the ramp scales the limit
         # it moves toward the target (zero for a non-finite proposal), never past it
         assert min(prev, target) - 1e-9 <= o <= max(prev, target) + 1e-9 or abs(prev) > lim
 
@@ -176,7 +179,7 @@ def test_gate_bounds_every_command(proposed, scale, last, max_step):
 def test_gate_refuses_a_broken_scale(scale):
     """A scale outside 0..1 (NaN included) zeroes the command and is reported;
     one inside scales it, and is not."""
-    out, ok = gate((100.0,) * 4, scale, LIMITS, (0.0,) * 4, 1000.0)
+    out, ok, _ = gate((100.0,) * 4, scale, LIMITS, (0.0,) * 4, 1000.0)
     if 0.0 <= scale <= 1.0:
         assert ok and out == (100.0 * scale,) * 4, (scale, out)
     else:

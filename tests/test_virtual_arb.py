@@ -1,15 +1,18 @@
 """The virtual anti-roll bar law: the passive car's bars rebuilt from the ride
-heights through beta and the track, with its own rate limit."""
+heights through beta and the track; behind the gate at its own rate limit."""
 
 import math
 
 import numpy as np
 import pytest
 
-from palsctl.control.controller import TorqueLimits
+from palsctl.config import parse
+from palsctl.control.controller import LawInputs, TorqueLimits
+from palsctl.control.gate import GatedLaw
 from palsctl.control.feedforward import default_calibration_path, load_calibration
 from palsctl.control.inputs import ControllerInputs
 from palsctl.control.virtual_arb import VirtualAntiRollBar, bar_torques
+from palsctl.errors import ConfigError
 
 CAL = load_calibration(default_calibration_path(), "pals-suv")
 F = CAL.facts
@@ -52,9 +55,9 @@ def test_heave_alone_gives_no_torque():
     assert bar_torques(F, (80000.0, 40000.0), (0.03, 0.03, -0.02, -0.02)) == (0.0, 0.0, 0.0, 0.0)
 
 
-def test_saturates_at_the_limits_and_moves_at_its_own_rate():
+def test_behind_the_gate_it_saturates_at_the_limits_and_moves_at_its_own_rate():
     limits = TorqueLimits((166.0, 166.0, 165.0, 165.0), 10000.0)
-    bar = VirtualAntiRollBar(F, limits, rate=3000.0, dt=0.002)
+    bar = GatedLaw(VirtualAntiRollBar(F), limits, period=0.002, rate=3000.0)
     bar.update(_inputs((0.0,) * 4), 0.0)
     m = _inputs(_roll_heights(math.radians(6.0)))
     outs = [bar.update(m, 0.002 * (k + 1)).total for k in range(200)]
@@ -64,22 +67,20 @@ def test_saturates_at_the_limits_and_moves_at_its_own_rate():
     assert np.all(np.abs(outs) <= np.array(limits.torque) + 1e-9)
 
 
-def test_runs_without_imu_and_ramps_out_without_heights():
-    bar = VirtualAntiRollBar(F, TorqueLimits(), rate=3000.0, dt=0.002)
-    bar.handover((50.0, -50.0, 20.0, -20.0))       # the step crossfades: the bar starts at its own torque
+def test_runs_without_imu_and_gives_zero_intent_without_heights():
+    bar = VirtualAntiRollBar(F)
+    bar.handover()                                  # the step crossfades: the bar gives its own torque
     heights = _roll_heights(math.radians(-1.0))
-    first = bar.update(_inputs(heights), 0.0)      # IMU gone: still a bar
+    first = bar.update(LawInputs(_inputs(heights)), 0.002)      # IMU gone: still a bar
     assert first.total == pytest.approx(bar_torques(F, bar.stiffness, heights), rel=1e-12)
     assert first.valid and first.pid == first.ff == (0.0,) * 4 and first.arb == first.total
     assert first.total[0] > 0.0 > first.total[1]                             # left side down (compressed): push it up
-    out = bar.update(_inputs((NAN,) * 4), 0.002)                            # heights gone: zero intent
-    assert not out.valid
-    for before, after in zip(first.total, out.total):                        # towards zero at the rate limit
-        assert abs(after) == pytest.approx(abs(before) - 6.0)
+    out = bar.update(LawInputs(_inputs((NAN,) * 4)), 0.002)                 # heights gone: zero intent
+    assert not out.valid and out.total == (0.0,) * 4
 
 
 def test_refuses_a_softer_bar_or_a_rate_beyond_the_gate():
     with pytest.raises(ValueError, match="gain"):
-        VirtualAntiRollBar(F, TorqueLimits(), rate=3000.0, gain=0.8)
-    with pytest.raises(ValueError, match="rate"):
-        VirtualAntiRollBar(F, TorqueLimits(rate=2000.0), rate=3000.0)
+        VirtualAntiRollBar(F, gain=0.8)
+    with pytest.raises(ConfigError, match="virtual_arb_rate_nm_per_s"):
+        parse({"control": {"virtual_arb_rate_nm_per_s": 3000.0}, "limits": {"rate_nm_per_s": 2000.0}})

@@ -1,7 +1,9 @@
-"""``Controller.update(inputs, t) -> ControllerOutput``: the loop body, pure.
+"""``Controller.update(inputs, dt) -> ControllerOutput``: the PID and
+feedforward laws (the ``Law`` protocol), pure.
 
-No I/O and no clock: the caller passes the time. The same object runs in the
-daemon and in the batch simulator. Modes (the DBC's value table):
+No I/O, no clock, no limits: the caller passes the period ``dt`` [s] and the
+gate (``control.gate``) saturates and slews the intent. The same object runs
+in the daemon and in the batch simulator. Modes (the DBC's value table):
 
 * ``OFF``       -- zero torque;
 * ``PID``       -- PALS-PID: the attitude PID alone;
@@ -14,19 +16,18 @@ set, unless given; ``TABLE_II`` is the paper's).
 Accelerations for the feedforward come from ``accel_source`` (see
 ``palsctl.estimation``: ``"kalman"`` by default, ``"driver"`` or ``"imu"``); an
 ``estimator`` (any object with ``update(inputs, t) -> (ax, ay)`` and ``reset()``) overrides it,
-and an ``accel`` passed to ``update`` overrides both.
+and ``inputs.accel`` overrides both.
 
-Output torques are saturated per corner and rate limited. Non-finite or
-implausible inputs never reach the output: the controller holds zero torque
-intent for that cycle (ramping down at the rate limit), freezes its integrators,
-and reports ``valid = False``.
+Non-finite or implausible inputs never reach the output: the controller's
+intent is zero for that cycle (the gate ramps down to it at the rate limit),
+its integrators freeze, and it reports ``valid = False``.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 from ..contract import contract
 from ..estimation import SOURCES, make_estimator
@@ -60,32 +61,57 @@ class TorqueLimits:
             raise ValueError(f"limits.rate: must be positive and finite, got {self.rate}")
 
 
+class LawInputs(NamedTuple):
+    """What a law reads each cycle (the ``Law`` protocol's ``inputs``)."""
+
+    m: object                       # ControllerInputs (SI)
+    accel: tuple | None = None      # (ax, ay) [m/s^2] from the step's shared estimator; None: the law's own
+    saturated: tuple = (0, 0, 0, 0)  # the gate's saturation flags of the previous cycle (+1/-1/0 per corner)
+
+
 class ControllerOutput(NamedTuple):
-    total: tuple[float, float, float, float]   # commanded LSS torque [N m]
-    ff: tuple[float, float, float, float]      # feedforward part (before saturation)
-    pid: tuple[float, float, float, float]     # PID part (before saturation)
+    """A law's intent: ``total`` unclamped (the gate saturates and slews it)."""
+
+    total: tuple[float, float, float, float]   # intended LSS torque [N m], before the gate
+    ff: tuple[float, float, float, float]      # feedforward part
+    pid: tuple[float, float, float, float]     # PID part
     ax: float                                  # acceleration used by the feedforward [m/s^2]
     ay: float
-    saturated: tuple[int, int, int, int]
     valid: bool                                # inputs were usable this cycle
     arb: tuple = (0.0, 0.0, 0.0, 0.0)          # virtual anti-roll bar part (its own rung) [N m]
+
+
+class Law(Protocol):
+    """A control law of the ladder: the PID, the feedforward PID, the virtual
+    anti-roll bar. Pure: no clock, no limits."""
+
+    def update(self, inputs: LawInputs, dt: float) -> ControllerOutput:
+        """One cycle ``dt`` [s] after the previous one (the step computes it once
+        for every law): the unclamped intent."""
+
+    def handover(self) -> None:
+        """Entered from another rung: forget the dynamic state (integrators); the
+        step crossfades from the last command and the gate slews from it."""
+
+    def reset(self) -> None:
+        """Back to the state at construction."""
 
 
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
 
 
 class Controller:
-    def __init__(self, mode: str = "PID", calibration: Calibration | None = None,
-                 limits: TorqueLimits = TorqueLimits(), dt: float | None = None,
-                 gains: dict[str, AttitudeGains] | None = None, estimator=None,
-                 accel_source: str = "kalman"):
+    """PALS-PID and the feedforward PIDs (``mode``). ``dt`` [s]: the nominal
+    period its own estimator is built for (None: the configuration's)."""
+
+    def __init__(self, mode: str = "PID", calibration: Calibration | None = None, dt: float | None = None,
+                 gains: dict[str, AttitudeGains] | None = None, estimator=None, accel_source: str = "kalman"):
         if mode not in MODES:
             raise ValueError(f"mode: {mode!r} not one of {', '.join(MODES)}")
         if mode.startswith("FF") and calibration is None:
             raise CalibrationError(f"mode {mode} needs a valid calibration file (PID and OFF do not)")
         self.mode = mode
         self.calibration = calibration
-        self.limits = limits
         if dt is None:                      # the configuration's period (imported late: config imports this module)
             from ..config import default_period
             dt = default_period()
@@ -111,65 +137,33 @@ class Controller:
         self.pid.reset()
         if self.estimator is not None:
             self.estimator.reset()
-        self.last = [0.0, 0.0, 0.0, 0.0]
-        self.saturated = (0, 0, 0, 0)
-        self.t_last = None
+        self._clock = 0.0        # [s] the sum of the dt given: its own estimator's time
 
-    def handover(self, last) -> None:
-        """Take over from another controller whose last command was ``last``: the
-        slew limit starts there, so a mode change never steps the torque."""
+    def handover(self) -> None:
+        """Take over from another law: the PID starts afresh (the step
+        crossfades from the last command, so a mode change never steps it)."""
         self.pid.reset()
-        self.last = [float(x) for x in last]
-        self.t_last = None
 
-    def _dt(self, t: float) -> float:
-        if self.t_last is None:
-            dt = self.dt
-        else:
-            dt = min(max(t - self.t_last, 0.0), 5.0 * self.dt)
-        self.t_last = t
-        return dt
-
-    def update(self, m, t: float, accel: tuple[float, float] | None = None) -> ControllerOutput:
-        """One cycle. ``accel`` = (ax, ay) [m/s^2] computed by the caller (the
-        daemon runs its Kalman filter every cycle, whichever mode is active)
-        overrides this controller's own acceleration source."""
-        dt = self._dt(t)
+    def update(self, inputs: LawInputs, dt: float) -> ControllerOutput:
+        """One cycle, ``dt`` [s] after the last. ``inputs.accel`` = (ax, ay)
+        [m/s^2] computed by the caller (the daemon runs its Kalman filter every
+        cycle, whichever mode is active) overrides this controller's own
+        acceleration source; ``inputs.saturated``, the gate's saturation flags
+        of the previous cycle, drive the PID's anti-windup."""
+        m = inputs.m
+        self._clock += dt
         if self.mode == "OFF":
-            return self._finish(ZERO4, ZERO4, ZERO4, 0.0, 0.0, dt, True)
+            return ControllerOutput(ZERO4, ZERO4, ZERO4, 0.0, 0.0, True)
         if not all_finite(m):
-            return self._finish(ZERO4, ZERO4, ZERO4, float("nan"), float("nan"), dt, False)
-        pid = self.pid.update(m.pitch, m.roll, m.pitch_rate, m.roll_rate, dt, self.saturated)
+            return ControllerOutput(ZERO4, ZERO4, ZERO4, math.nan, math.nan, False)
+        pid = tuple(self.pid.update(m.pitch, m.roll, m.pitch_rate, m.roll_rate, dt, inputs.saturated))
         ax = ay = 0.0
         ff = ZERO4
         if self.model is not None:
-            ax, ay = accel if accel is not None else self.estimator.update(m, t)
+            ax, ay = inputs.accel if inputs.accel is not None else self.estimator.update(m, self._clock)
             if math.isfinite(ax) and math.isfinite(ay):       # an estimator that lost itself adds nothing
                 df = self.model.delta_fz(ax, ay, m.vehicle_speed)
                 facts = self.calibration.facts
                 s = (m.height_fl, m.height_fr, m.height_rl, m.height_rr)
                 ff = tuple(df[i] / facts.beta(s[i]) for i in range(4))
-        desired = tuple(ff[i] + pid[i] for i in range(4))
-        return self._finish(desired, ff, tuple(pid), ax, ay, dt, True)
-
-    def _finish(self, desired, ff, pid, ax, ay, dt, valid) -> ControllerOutput:
-        lim = self.limits.torque
-        step = self.limits.rate * dt
-        out, sat = [], []
-        for i in range(4):
-            d = desired[i]
-            s = 0
-            if d > lim[i]:
-                d, s = lim[i], 1
-            elif d < -lim[i]:
-                d, s = -lim[i], -1
-            prev = self.last[i]
-            if d > prev + step:
-                d = prev + step
-            elif d < prev - step:
-                d = prev - step
-            out.append(d)
-            sat.append(s)
-        self.last = out
-        self.saturated = tuple(sat)
-        return ControllerOutput(tuple(out), ff, pid, ax, ay, self.saturated, valid)
+        return ControllerOutput(tuple(ff[i] + pid[i] for i in range(4)), ff, pid, ax, ay, True)

@@ -8,7 +8,9 @@ at each axis' ``d_filter_hz``: the "filtered derivative"). Corners take (FL, FR,
     roll:   T1 = -T2 = u_rf,  T3 = -T4 = u_rr      (eq. 18)
 and the corner torque is their sum (eq. 19). Anti-windup: a loop's integrator
 stops whenever integrating would push a corner it drives further into its
-torque limit (conditional integration), so it recovers without overshoot.
+torque limit (conditional integration), so it recovers without overshoot. The
+limit is the gate's: its saturation flags of the previous cycle come in with
+each update (the gate alone saturates, one cycle later is what it knows).
 """
 
 from __future__ import annotations
@@ -38,8 +40,10 @@ class AttitudePID:
 
     def update(self, pitch: float, roll: float, pitch_rate: float, roll_rate: float,
                dt: float, saturated: tuple[int, int, int, int]) -> list[float]:
-        """Four corner torques [N m]. ``saturated[i]`` is +1 / -1 when corner i's
-        last total command sat at its upper / lower limit, else 0."""
+        """Four corner torques [N m] after ``dt`` [s]. ``saturated[i]`` is +1 / -1
+        when corner i's proposal lay beyond its upper / lower limit in the gate
+        on the previous cycle (``control.gate``: the flags of the command that
+        went out, which every law shares), else 0: the anti-windup's input."""
         if not self._started:
             self.rate_f = [pitch_rate, roll_rate]
             self._started = True

@@ -10,8 +10,13 @@ bar -- on the inputs it needs, and crossfades every rung change linearly over
 share, e.g. the PID and feedforward after a lost IMU, is zero at the end), under
 the gate's rate limit.
 
-The gate's rate limit is per frame: at most ``limits.rate_nm_per_s`` times the
-nominal period from the last command, whatever time passed (a stall of the
+Every law (``control.controller.Law``) returns its unclamped intent for the
+``dt`` the step computes once (the time since that law last ran, the nominal
+period after a handover, at most five periods); the gate (``control.gate``)
+alone saturates and slews, and its saturation flags go back to the PID's
+anti-windup on the next cycle. The gate's rate limit is per frame: at most
+``limits.rate_nm_per_s`` (on the virtual bar's rung its own
+``control.virtual_arb_rate_nm_per_s``) times the nominal period from the last command, whatever time passed (a stall of the
 loop never buys a bigger step). After a gap longer than the actuators' command
 timeout (``safety.command_timeout_s``) the actuators have fallen to their
 fail-safe and apply zero (the DBC's Rocker_Torque_Cmd comment), so the gate
@@ -41,13 +46,14 @@ from ..bus.receive import Receiver, RxLimits
 from ..config import Config
 from ..contract import Contract, contract as default_contract
 from ..control.allocation import allocate
-from ..control.controller import Controller, TorqueLimits
+from ..control.controller import Controller, LawInputs, TorqueLimits
 from ..control.feedforward import Calibration, CalibrationError, default_calibration_path, load_calibration
+from ..control.gate import NO_SATURATION, gate
 from ..control.inputs import all_finite
 from ..control.virtual_arb import VirtualAntiRollBar
 from ..errors import ConfigError
 from ..estimation import make_estimator
-from ..safety import REQUIRED, Decision, State, Supervisor, gate
+from ..safety import REQUIRED, Decision, State, Supervisor
 from ..telemetry.schemas import to_ns
 
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
@@ -93,27 +99,25 @@ class ControlStep:
                                   c.steps)
         self.limits = TorqueLimits(tuple(config.limits.torque_nm), config.limits.rate_nm_per_s)
         self.period = 1.0 / config.loop.rate_hz
-        # the rate limit per frame, whatever the time since the last one: a stall never buys a bigger step
-        self._max_step = self.limits.rate * self.period
         self._command_timeout = s.command_timeout_s
         gains = gains if gains is not None else config.gains.attitude_gains()
-        self.controllers = {"PID": Controller("PID", None, self.limits, self.period, gains)}
+        self.laws = {"PID": Controller("PID", None, self.period, gains)}
         self.estimator = None        # runs every cycle whichever mode is active; shared by the FF modes
         if calibration is not None:
             self.estimator = make_estimator(config.control.accel_source, calibration, self.period, compiled)
             for mode in (m for m in c.modes if m.startswith("FF")):
-                self.controllers[mode] = Controller(mode, calibration, self.limits, self.period, gains,
-                                                    estimator=self.estimator)
-        if calibration is not None:
-            self.controllers["VIRTUAL_ARB"] = VirtualAntiRollBar(
-                calibration.facts, self.limits, config.control.virtual_arb_rate_nm_per_s, self.period,
-                config.control.virtual_arb_gain)
+                self.laws[mode] = Controller(mode, calibration, self.period, gains, estimator=self.estimator)
+            self.laws["VIRTUAL_ARB"] = VirtualAntiRollBar(calibration.facts, config.control.virtual_arb_gain)
+        # the gate's slew per frame, whatever the time since the last one (a stall never buys a bigger
+        # step): the rate limit, the virtual bar's own on its rung
+        self._max_step = {rung: self.limits.rate * self.period for rung in c.modes}
+        self._max_step["VIRTUAL_ARB"] = config.control.virtual_arb_rate_nm_per_s * self.period
         self.supervisor = Supervisor(requested="OFF", ff_available=calibration is not None,
                                      ramp_time=s.ramp_time_s, recovery_cycles=s.recovery_cycles,
                                      overrun_limit_per_s=s.overrun_limit_per_s,
                                      command_deadline=s.command_timeout_s - self.period,
                                      latch_trips=s.latch_trips, latch_window=s.latch_window_s,
-                                     arb_available="VIRTUAL_ARB" in self.controllers,
+                                     arb_available="VIRTUAL_ARB" in self.laws,
                                      allocation=calibration is not None)
         self.facts = calibration.facts if calibration is not None else None
         self.supervisor.request_mode(config.control.mode, 0.0, "configuration")
@@ -141,6 +145,8 @@ class ControlStep:
         self.can_state = "error-active"              # the CAN controller's state, set by the I/O side
         self.foreign_frames = 0                      # frames of our IDs we did not send, set by the I/O side
         self._proposed = ZERO4
+        self._saturated = NO_SATURATION       # the gate's flags of the last cycle: the PID's anti-windup
+        self._law_t: float | None = None      # when the running law last ran (None: since a handover)
         self._torque_valid = True
         self.torque = ZERO4
         self.decision: Decision | None = None
@@ -196,13 +202,19 @@ class ControlStep:
             key = (d.mode, self.supervisor.corners.mask)
             if key != self._law_key:            # a rung change or a corner lost: crossfade from the last command
                 self._fade_from, self._fade = self.torque, 0.0
-                if d.mode != self._mode and d.mode in self.controllers:
-                    self.controllers[d.mode].handover(self.torque)
+                if d.mode != self._mode:
+                    if d.mode in self.laws:
+                        self.laws[d.mode].handover()
+                    self._law_t = None
                 self._mode, self._law_key = d.mode, key
             self._fade = min(1.0, self._fade + max(dt, 0.0) / self._ramp)
             new = ZERO4
-            if d.mode in self.controllers:
-                self.output = self.controllers[d.mode].update(self._rung_inputs(d.mode, m, finite), t, accel)
+            if d.mode in self.laws:
+                # the law's dt: since it last ran (the nominal period after a handover), at most 5 periods
+                law_dt = self.period if self._law_t is None else min(max(t - self._law_t, 0.0), 5.0 * self.period)
+                self._law_t = t
+                law_in = LawInputs(self._rung_inputs(d.mode, m, finite), accel, self._saturated)
+                self.output = self.laws[d.mode].update(law_in, law_dt)
                 new = self.output.total
                 if lost:
                     new = self._reallocate(new, m, lost, measured)
@@ -211,13 +223,19 @@ class ControlStep:
         # else: hold the last proposal; the falling scale ramps it out
         if dt > self._command_timeout:       # the actuators timed out in the gap: they sit at zero (DBC)
             self.torque = ZERO4
-        self.torque, self._torque_valid = gate(self._proposed, d.scale, self.limits.torque, self.torque,
-                                               self._max_step)
+        self.torque, self._torque_valid, self._saturated = gate(self._proposed, d.scale, self.limits.torque,
+                                                                self.torque, self._slew())
         self.supervisor.corners.note_command(self.torque)
         self.decision, self.health, self.t = d, health, t
         self.cycles += 1
         self._latched |= c.fault_mask(d.faults)
         return StepOutput(self.torque, d, self._status_due(t, d), self._telemetry(t, m, d) if self.telemetry else ())
+
+    def _slew(self) -> float:
+        """The gate's step per frame [N m]: the running rung's rate limit times the
+        period; the full rate limit while a crossfade runs (it leaves the previous
+        law within ``safety.ramp_time_s`` whichever rung it enters)."""
+        return self._max_step[self._mode] if self._fade >= 1.0 else self._max_step["PID"]
 
     def _reallocate(self, law, m, lost: dict, measured) -> tuple:
         """The running law's roll and pitch moments on the healthy corners

@@ -91,9 +91,10 @@ def _controller(v: Vehicle):
     never moves the compensation model (nor does a calibration written before a
     change of the ratings bound them)."""
     from palsctl.control.controller import Controller, TorqueLimits
+    from palsctl.control.gate import GatedLaw
     from palsctl.control.gains import TABLE_II
     peak = tuple(vehicle_facts(v)["torque_peak"])
-    return Controller("PID", limits=TorqueLimits(peak, peak=peak), gains=TABLE_II)
+    return GatedLaw(Controller("PID", gains=TABLE_II), TorqueLimits(peak, peak=peak))
 
 
 AY_MAX = 8.0                       # [m/s^2] the paper fits 0..8 (Fig. 20)
