@@ -54,3 +54,31 @@ def test_the_ratings_follow_the_calibration_file(tmp_path):
     path = tmp_path / "cal.json"
     path.write_text(json.dumps(doc))
     assert actuator_ratings(str(path)).peak == (200.0, 201.0, 202.0, 203.0)
+
+
+def test_the_step_bounds_its_limits_by_the_configured_calibrations_ratings(tmp_path):
+    """The control step's limits are the configured ones, bounded by the ratings of
+    the calibration it runs with, not the packaged one's (issue 19: a calibration
+    of weaker actuators let the packaged peak through as the limit)."""
+    import dataclasses
+
+    import pytest
+
+    from palsctl.config import Config
+    from palsctl.errors import ConfigError
+    from palsctl.runtime.step import ControlStep, load_calibration_for
+    doc = json.loads(default_calibration_path().read_text())
+    weak = [0.5 * p for p in doc["vehicle"]["facts"]["torque_peak"]]
+    doc["vehicle"]["facts"]["torque_peak"] = weak
+    doc["vehicle"]["facts"]["torque_continuous"] = [0.5 * c for c in doc["vehicle"]["facts"]["torque_continuous"]]
+    path = tmp_path / "weak.json"
+    path.write_text(json.dumps(doc))
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, calibration=str(path)))
+    cal = load_calibration_for(cfg)
+    with pytest.raises(ConfigError, match="beyond the calibration's actuator peak"):
+        ControlStep(cfg, cal)                        # the packaged peak as the limit: above these actuators'
+    within = dataclasses.replace(cfg, limits=dataclasses.replace(cfg.limits, torque_nm=tuple(weak)))
+    step = ControlStep(within, cal)
+    assert step.limits.torque == tuple(weak) and step.limits.peak == tuple(weak)
+    assert ControlStep(Config(), load_calibration_for(Config())).limits.peak == PEAK_TORQUE

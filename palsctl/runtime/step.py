@@ -47,7 +47,8 @@ from ..config import Config
 from ..contract import Contract, contract as default_contract
 from ..control.allocation import allocate
 from ..control.controller import Controller, LawInputs, TorqueLimits
-from ..control.feedforward import Calibration, CalibrationError, default_calibration_path, load_calibration
+from ..control.feedforward import (Calibration, CalibrationError, actuator_ratings, default_calibration_path,
+                                   load_calibration)
 from ..control.gate import NO_SATURATION, gate
 from ..control.inputs import all_finite
 from ..control.virtual_arb import VirtualAntiRollBar
@@ -77,6 +78,19 @@ def load_calibration_for(config: Config, log=None) -> Calibration | None:
         return None
 
 
+def configured_limits(config: Config, calibration: Calibration | None) -> TorqueLimits:
+    """The configured torque limits (``limits``), bounded by the ratings of the
+    calibration the daemon runs with (the configured one, ``control.calibration``;
+    without a valid one, the packaged calibration's): a limit above the actuators'
+    peak is refused at start-up, never clipped."""
+    peak = calibration.facts.torque_peak if calibration is not None else actuator_ratings().peak
+    try:
+        return TorqueLimits(tuple(config.limits.torque_nm), config.limits.rate_nm_per_s, peak)
+    except ValueError as exc:
+        raise ConfigError(f"limits.torque_nm: {tuple(config.limits.torque_nm)} N m beyond the calibration's "
+                          f"actuator peak {peak} N m ({exc})") from None
+
+
 class StepOutput(NamedTuple):
     torque: tuple               # gated Rocker_Torque_Cmd [N m], the contract's corner order
     decision: Decision
@@ -97,7 +111,7 @@ class ControlStep:
         s = config.safety
         self.rx = Receiver.for_node(c.codec, "PALSCTL", RxLimits(s.stale_periods, s.max_counter_delta), c.ranges,
                                   c.steps)
-        self.limits = TorqueLimits(tuple(config.limits.torque_nm), config.limits.rate_nm_per_s)
+        self.limits = configured_limits(config, calibration)
         self.period = 1.0 / config.loop.rate_hz
         self._command_timeout = s.command_timeout_s
         gains = gains if gains is not None else config.gains.attitude_gains()
