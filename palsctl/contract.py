@@ -193,16 +193,6 @@ class Contract:
         return InputSignal(field, message, signal, k, unit, si)
 
     # --- lookups --------------------------------------------------------------------
-    def fault_mask(self, names) -> int:
-        """Bit field of ``Controller_Status.Faults`` for fault names (unknown: error)."""
-        bits = 0
-        for n in names:
-            try:
-                bits |= self.fault_bits[n]
-            except KeyError:
-                raise BusContractError(f"fault {n!r} not in the DBC's Faults table") from None
-        return bits
-
     def fault_names(self, bits: int) -> tuple[str, ...]:
         return tuple(n for n, b in self.fault_bits.items() if bits & b)
 

@@ -87,15 +87,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import IntEnum
+from enum import IntEnum, IntFlag
 from typing import NamedTuple
 
 from .bus.receive import Health
 from .contract import contract
+from .control.modes import ESTIMATOR, TABLE as MODE_TABLE
 
 _C = contract()
 State = IntEnum("State", {name: value for value, name in enumerate(_C.states)})
 State.__doc__ = "Supervisor states: the DBC's Controller_Status.State value table."
+Fault = IntFlag("Fault", _C.fault_bits)
+Fault.__doc__ = "Supervisor faults: the DBC's Controller_Status.Faults bits (``Decision.faults``)."
+NO_FAULT = Fault(0)
 
 # message -> fault name (the DBC's Faults table). A watched message that is
 # invalid, or missing from the health report, raises its fault.
@@ -121,19 +125,21 @@ SILENT_FRAMES = 10        # Actuator_Status frames (100 ms) with a corner's valu
 MEAS_FULL_SCALE = _C.ranges["Actuator_Status"][f"MeasTorque{CORNERS[0]}"][1]   # [N m] a reading pinned here is
                           # saturated, not frozen (the plant's overshoot beyond its peak reads 300 N m)
 MIN_CORNERS = 2           # fewer healthy corners than this: FAULT (one corner alone mostly heaves the body)
-DEGRADE_FAULTS = frozenset(ACTUATOR_REPORTS.values()) | {"OVERRUN", "CAN_ERROR_PASSIVE", "FOREIGN_SENDER"}  # mode kept
+DEGRADE_FAULTS = (Fault.ACTUATOR_HEALTH_STALE | Fault.OVERRUN | Fault.CAN_ERROR_PASSIVE
+                  | Fault.FOREIGN_SENDER)     # the mode is kept
 FOREIGN_HOLD = 1.0                       # [s] FOREIGN_SENDER stays this long after the last foreign frame
 MODES = _C.modes
 REQUESTABLE = _C.requestable_modes       # the ladder's own rungs (VIRTUAL_ARB) are not requested, entered
 
-# What each rung needs: message names (valid in the health report) and "ESTIMATOR".
-FEEDFORWARD_NEEDS = frozenset(REQUIRED) | frozenset(FEEDFORWARD_ONLY) | {"ESTIMATOR"}
-NEEDS = {"FF_PID": FEEDFORWARD_NEEDS, "FF_SS_PID": FEEDFORWARD_NEEDS,
-         "PID": frozenset({"IMU_Rate", "IMU_Attitude"}), "VIRTUAL_ARB": frozenset({"Ride_Height"}),
-         "OFF": frozenset()}
-LADDER = {"FF_PID": ("FF_PID", "PID", "VIRTUAL_ARB"), "FF_SS_PID": ("FF_SS_PID", "PID", "VIRTUAL_ARB"),
-          "PID": ("PID", "VIRTUAL_ARB"), "OFF": ("OFF",)}
-LATE = "LATE_COMMAND"                    # the loop-timing trip cause
+NEEDS = {m.name: m.needs for m in MODE_TABLE.values()}      # what each rung needs (control.modes)
+LADDER = {m.name: m.ladder for m in MODE_TABLE.values() if m.ladder}
+LATE = "LATE_COMMAND"                    # the loop-timing trip cause (and its fault's name)
+_WATCHED_BITS = tuple((message, Fault[name]) for message, name in WATCHED.items())
+
+
+def fault_names(faults: int) -> list[str]:
+    """The names of the bits of ``faults``, sorted (events, the status record)."""
+    return sorted(_C.fault_names(faults))
 TIMING_SAFE_RUNGS = ("VIRTUAL_ARB",)     # what a latched late-command cause leaves
 CAN_PASSIVE, CAN_BUS_OFF = "error-passive", "bus-off"     # palsctl.bus.canerror states
 
@@ -150,7 +156,7 @@ class Decision(NamedTuple):           # one per cycle: a tuple is cheap to build
     state: State
     mode: str           # the rung that runs this cycle (the requested mode or a lower one)
     scale: float        # 0..1 applied to the controller's torques
-    faults: frozenset
+    faults: Fault       # this cycle's faults (the DBC's bits)
     events: tuple
 
 
@@ -238,16 +244,18 @@ class CornerMonitor:
 
 @dataclass
 class Supervisor:
-    requested: str = "PID"
-    ff_available: bool = True            # a valid calibration was loaded
-    arb_available: bool = True           # ... and with it the virtual anti-roll bar's facts
-    ramp_time: float = 0.05
-    recovery_cycles: int = 50
-    overrun_limit_per_s: int = 50
-    command_deadline: float = math.inf   # [s] a cycle this long after the previous one is a late command
-    latch_trips: int = 3
-    latch_window: float = 10.0           # [s]
-    allocation: bool = True              # a lost corner's share can be re-allocated (a calibration's facts)
+    """Built from the configuration (``from_config``: one set of defaults, the
+    configuration's); the fields say what each number is."""
+
+    ramp_time: float                     # [s] full torque to zero (safety.ramp_time_s)
+    recovery_cycles: int                 # healthy cycles before a rung returns
+    overrun_limit_per_s: int
+    command_deadline: float              # [s] a cycle this long after the previous one is a late command
+    latch_trips: int
+    latch_window: float                  # [s]
+    requested: str = "OFF"
+    calibrated: bool = True              # a valid calibration: the feedforward modes, the virtual bar's
+                                         # facts and a lost corner's re-allocation
     corners: CornerMonitor = field(default_factory=CornerMonitor)
     state: State = State.INIT
     scale: float = 0.0
@@ -263,6 +271,16 @@ class Supervisor:
     _rejected: bool = False              # a mode request was refused since the last step
     _pending: list = field(default_factory=list)
 
+    @classmethod
+    def from_config(cls, safety, period: float, calibrated: bool, requested: str = "OFF") -> Supervisor:
+        """From ``safety`` (``palsctl.config.SafetyConfig``) and the loop's
+        ``period`` [s]: the late-command deadline is the actuators' command
+        timeout less one period."""
+        return cls(ramp_time=safety.ramp_time_s, recovery_cycles=safety.recovery_cycles,
+                   overrun_limit_per_s=safety.overrun_limit_per_s,
+                   command_deadline=safety.command_timeout_s - period, latch_trips=safety.latch_trips,
+                   latch_window=safety.latch_window_s, requested=requested, calibrated=calibrated)
+
     # --- mode requests ------------------------------------------------------------
     def request_mode(self, mode: str, t: float, source: str = "config") -> bool:
         """Check a mode request against the allowed transitions. An accepted one
@@ -270,7 +288,7 @@ class Supervisor:
         if mode not in REQUESTABLE:
             return self._reject(t, f"mode request {mode!r} from {source} rejected: unknown mode "
                                    f"(known: {', '.join(REQUESTABLE)})")
-        if mode.startswith("FF") and not self.ff_available:
+        if MODE_TABLE[mode].calibration and not self.calibrated:
             return self._reject(t, f"mode request {mode} from {source} rejected: "
                                    "no valid calibration (PID and OFF are available)")
         if self.state == State.FAULT and mode != "OFF":
@@ -312,23 +330,23 @@ class Supervisor:
         with our own IDs that we did not send, so far (``BusPort.foreign``);
         ``corner_faults``, ``measured``, ``measured_new``: the corner health
         inputs (``CornerMonitor.update``; ``actuator_faults`` is their OR)."""
-        faults = set()
+        faults = 0                                # Fault bits (an int inside the cycle; a Fault out)
         lost = set()                              # rung needs that are not met this cycle
         messages = health.messages
-        for name, fault in WATCHED.items():
+        for name, fault in _WATCHED_BITS:
             m = messages.get(name)
             if m is None or not m.valid:
-                faults.add(fault)
+                faults |= fault
                 lost.add(name)
             if m is not None:
                 if m.range_errors > self._last_range.get(name, 0):
-                    faults.add("INPUT_RANGE")
+                    faults |= Fault.INPUT_RANGE
                 self._last_range[name] = m.range_errors
         crc, counter = health.crc_errors, health.counter_errors
         if crc > self._last_crc:
-            faults.add("CRC_ERROR")
+            faults |= Fault.CRC_ERROR
         if counter > self._last_counter:
-            faults.add("COUNTER_ERROR")
+            faults |= Fault.COUNTER_ERROR
         self._last_crc, self._last_counter = crc, counter
         if foreign_frames > self._last_foreign:
             if t - self._foreign_t > FOREIGN_HOLD:
@@ -337,52 +355,52 @@ class Supervisor:
             self._foreign_t = t
         self._last_foreign = foreign_frames
         if t - self._foreign_t <= FOREIGN_HOLD:
-            faults.add("FOREIGN_SENDER")
+            faults |= Fault.FOREIGN_SENDER
         if overruns_last_s > self.overrun_limit_per_s:
-            faults.add("OVERRUN")
+            faults |= Fault.OVERRUN
         if not estimator_ok:
-            faults.add("ESTIMATOR")
-            lost.add("ESTIMATOR")
+            faults |= Fault.ESTIMATOR
+            lost.add(ESTIMATOR)
         if corner_faults is None and actuator_faults & ACTUATOR_FATAL:
             corner_faults = (actuator_faults,) * 4        # no per-corner report: every corner has it
         self._pending.extend(self.corners.update(t, corner_faults, measured, measured_new))
         n_lost = len(self.corners.lost)
         if n_lost:
-            faults.add("ACTUATOR_FAULT")
-        fatal = n_lost > 4 - MIN_CORNERS or (n_lost and not self.allocation)
+            faults |= Fault.ACTUATOR_FAULT
+        fatal = n_lost > 4 - MIN_CORNERS or (n_lost and not self.calibrated)
         if not torque_valid:
-            faults.add("TORQUE_INVALID")
-        if not self.ff_available:
-            faults.add("CALIBRATION_INVALID")
+            faults |= Fault.TORQUE_INVALID
+        if not self.calibrated:
+            faults |= Fault.CALIBRATION_INVALID
         if self._rejected:
-            faults.add("MODE_REJECTED")
+            faults |= Fault.MODE_REJECTED
             self._rejected = False
         if not inputs_valid:
-            faults.add("INPUT_RANGE")
+            faults |= Fault.INPUT_RANGE
         if can_state == CAN_BUS_OFF:
-            faults.add("CAN_BUS_OFF")
+            faults |= Fault.CAN_BUS_OFF
         elif can_state == CAN_PASSIVE:
-            faults.add("CAN_ERROR_PASSIVE")
+            faults |= Fault.CAN_ERROR_PASSIVE
         late = dt > self.command_deadline
         if late:
-            faults.add(LATE)
+            faults |= Fault.LATE_COMMAND
             lost.add(LATE)
         # nothing runs: a torque the gate had to zero, a believed input non-finite, a bus we are not on
         nothing = not torque_valid or not inputs_valid or can_state == CAN_BUS_OFF
         self._choose_rung(t, lost, nothing)
         if self.latched:
-            faults.add("LATCHED")
-        degrade = bool(actuator_faults & ACTUATOR_DEGRADE) or not DEGRADE_FAULTS.isdisjoint(faults) or n_lost
+            faults |= Fault.LATCHED
+        degrade = bool(actuator_faults & ACTUATOR_DEGRADE) or bool(faults & DEGRADE_FAULTS) or n_lost
 
         if fatal and self.state != State.FAULT:
             self._to(State.FAULT, t, "corners lost: " + "; ".join(f"{CORNERS[i]} {r}"
                                                                    for i, r in sorted(self.corners.lost.items()))
-                     + ("" if self.allocation else " (no calibration to re-allocate through)"))
+                     + ("" if self.calibrated else " (no calibration to re-allocate through)"))
         elif self.state == State.FAULT:
             pass
         elif self.rung is None:
             if self.state in (State.ACTIVE, State.DEGRADED):
-                why = sorted(faults - {"LATCHED"}) + ([] if inputs_valid else ["non-finite input"])
+                why = fault_names(faults & ~Fault.LATCHED) + ([] if inputs_valid else ["non-finite input"])
                 self._to(State.SAFE, t, "no rung left: " + ", ".join(why))
         else:
             target = State.ACTIVE if self.rung == self.requested and not degrade else State.DEGRADED
@@ -398,13 +416,13 @@ class Supervisor:
         else:
             self.scale = max(target_scale, self.scale - step)
         events, self._pending = tuple(self._pending), []
-        return Decision(self.state, mode, self.scale, frozenset(faults), events)
+        return Decision(self.state, mode, self.scale, Fault(faults), events)
 
     def _choose_rung(self, t: float, lost: set, nothing: bool) -> None:
         """The ladder: the best rung of the requested mode's whose needs are met
         (and not latched out); up only after ``recovery_cycles`` of health."""
         chain = LADDER[self.requested]
-        if not self.arb_available:
+        if not self.calibrated:
             chain = tuple(r for r in chain if r != "VIRTUAL_ARB")
         if LATE in self.latched:              # late commands no longer drop it: the chain is what copes
             chain = tuple(r for r in chain if r in TIMING_SAFE_RUNGS or r == "OFF")
@@ -440,14 +458,14 @@ class Supervisor:
                                                          f"{self.latch_window:g} s; a mode request re-arms it",
                                            "latch"))
 
-    def _why(self, faults: set, target: State) -> str:
+    def _why(self, faults: int, target: State) -> str:
         if target == State.ACTIVE:
             return f"{self.rung} running"
         if self.rung != self.requested:
-            return f"{self.rung} instead of {self.requested}: " + ", ".join(sorted(faults)) if faults else self.rung
+            return f"{self.rung} instead of {self.requested}: " + ", ".join(fault_names(faults)) if faults else self.rung
         if self.corners.lost:
             return f"{self.rung} on corners " + ", ".join(CORNERS[i] for i in range(4) if i not in self.corners.lost)
-        return ", ".join(sorted(faults & DEGRADE_FAULTS)) or "actuator derating/timeout"
+        return ", ".join(fault_names(faults & DEGRADE_FAULTS)) or "actuator derating/timeout"
 
     def _to(self, state: State, t: float, reason: str) -> None:
         if state != self.state:

@@ -9,7 +9,7 @@ import pytest
 
 from helpers import CONTRACT
 from palsctl.control.allocation import allocate, body_loads
-from palsctl.safety import DISAGREE_S, SILENT_FRAMES
+from palsctl.safety import DISAGREE_S, SILENT_FRAMES, Fault
 from test_daemon_node import CAL, DT, Rig, _rolled
 
 CORNERS = CONTRACT.corners
@@ -90,7 +90,7 @@ def test_overcurrent_on_one_corner_zeroes_it_within_170ms_and_the_others_keep_re
         after = r.node.torque
         assert _roll(after) < 0.5 * _roll(before), (before, after)
         d, st = r.node.decision, r.statuses()[-1]
-        assert d.state.name == "DEGRADED" and d.mode == "FF_PID" and "ACTUATOR_FAULT" in d.faults
+        assert d.state.name == "DEGRADED" and d.mode == "FF_PID" and Fault.ACTUATOR_FAULT in d.faults
         assert st["LostCorners"] == 1 << i and st["State"] == CONTRACT.states.index("DEGRADED")
         assert any(f"corner {corner} lost: OVERCURRENT reported" in e.message for e in r.node.events)
         print(f"{corner}: zero after {1000 * t_zero:.0f} ms; torque {before} -> {after}")

@@ -15,6 +15,7 @@ import pytest
 from palsctl.bus.netns import netns_available, run_in_netns
 from palsctl.contract import contract
 from palsctl.config import parse
+from palsctl.safety import fault_names
 from palsctl.runtime.daemon import Daemon
 from palsctl.telemetry.zenoh_io import free_loopback_port
 
@@ -387,7 +388,7 @@ def test_receive_errors_transient_go_on_persistent_ramp_out(caplog):
             when["errors_after_one"], when["active_after_one"] = daemon.port.receive_errors, \
                 _active_with_torque(daemon)
             dec = daemon.node.decision
-            when["seen"] = (dec.state.name, dec.mode, sorted(dec.faults), daemon.node.torque,
+            when["seen"] = (dec.state.name, dec.mode, fault_names(dec.faults), daemon.node.torque,
                             [e.message for e in daemon.node.events][-5:])
             when["t"] = time.monotonic()
             bus.failing = -1

@@ -12,7 +12,7 @@ from palsctl.control.gate import GatedLaw
 from palsctl.control.feedforward import default_calibration_path, load_calibration
 from palsctl.control.inputs import kinematic_accelerations
 from palsctl.estimation.kalman import AccelerationKF, from_calibration
-from palsctl.safety import State, Supervisor
+from palsctl.safety import Fault, State
 from helpers import measurements
 from kalman_oracle import on_filterpy
 
@@ -138,14 +138,14 @@ def test_a_nan_estimate_adds_no_feedforward():
 
 
 def test_an_unhealthy_estimator_degrades_feedforward_to_pid():
-    from test_supervisor import health
-    sup = Supervisor(requested="FF_PID", recovery_cycles=2)
+    from test_supervisor import health, supervisor
+    sup = supervisor("FF_PID", recovery_cycles=2)
     ok = health()
     for k in range(3):
         d = sup.step(k * 0.002, 0.002, ok, True)
     assert d.state == State.ACTIVE and d.mode == "FF_PID"
     d = sup.step(0.008, 0.002, ok, True, estimator_ok=False)
-    assert d.state == State.DEGRADED and d.mode == "PID" and "ESTIMATOR" in d.faults
+    assert d.state == State.DEGRADED and d.mode == "PID" and Fault.ESTIMATOR in d.faults
     assert any("ESTIMATOR" in e.message for e in d.events)
     d = sup.step(0.010, 0.002, ok, True)          # up a rung only after recovery_cycles of health
     assert d.state == State.DEGRADED and d.mode == "PID"

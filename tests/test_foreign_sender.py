@@ -8,6 +8,7 @@ import can
 
 from helpers import CODEC, CONTRACT
 from palsctl.bus.port import BusPort
+from palsctl.safety import Fault
 from test_daemon_node import DT, TURN, Rig
 
 _channels = itertools.count()
@@ -44,12 +45,12 @@ def test_a_second_torque_sender_is_a_fault_bit_and_an_event_and_the_torque_stays
             r.plant.port.send("Rocker_Torque_Cmd", CONTRACT.torque_values((0.0,) * 4))
             r.step(TURN, 1)
         d = r.node.decision
-        assert "FOREIGN_SENDER" in d.faults and d.state.name == "DEGRADED" and d.mode == "FF_PID"
+        assert Fault.FOREIGN_SENDER in d.faults and d.state.name == "DEGRADED" and d.mode == "FF_PID"
         assert r.node.torque == held, "the torque is kept: zero would leave the actuators to the other sender"
         assert all(s["Faults"] & CONTRACT.fault_bits["FOREIGN_SENDER"] for s in r.statuses(t0 + 0.01))
         events = [e for e in r.node.events if "foreign sender" in e.message]
         assert len(events) == 1 and events[0].level == "error", events
         r.step(TURN, 600)                    # quiet for 1.2 s: the fault clears
-        assert "FOREIGN_SENDER" not in r.node.decision.faults and r.node.decision.state.name == "ACTIVE"
+        assert Fault.FOREIGN_SENDER not in r.node.decision.faults and r.node.decision.state.name == "ACTIVE"
     finally:
         r.close()

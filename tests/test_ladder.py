@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from helpers import CONTRACT
 from palsctl.config import parse
 from palsctl.runtime.batch import BatchController
-from palsctl.safety import LADDER
+from palsctl.safety import LADDER, Fault
 from test_daemon_node import CAL, DT, Rig, Unhealthy, _rolled
 
 CAR = _rolled(math.radians(1.5), steering_wheel_angle=math.radians(25.0), vehicle_speed=27.0, accel_y=4.0,
@@ -109,14 +109,14 @@ def test_a_late_command_drops_the_torque_and_repeated_ones_latch_onto_the_virtua
             r.gap = 0.020                                    # 22 ms
             late.append(r.k * DT)
             r.step(CAR, 1)
-            assert "LATE_COMMAND" in r.node.decision.faults
+            assert Fault.LATE_COMMAND in r.node.decision.faults
             if trip < 2:
                 assert r.node.decision.state.name == "SAFE"
                 r.step(CAR, 60)
                 assert r.node.decision.state.name == "ACTIVE"
         r.step(CAR, 60)
         d = r.node.decision
-        assert d.mode == "VIRTUAL_ARB" and d.state.name == "DEGRADED" and "LATCHED" in d.faults
+        assert d.mode == "VIRTUAL_ARB" and d.state.name == "DEGRADED" and Fault.LATCHED in d.faults
         assert r.statuses()[-1]["Faults"] & CONTRACT.fault_bits["LATCHED"]
         assert any("latched out: LATE_COMMAND tripped 3 times" in e.message for e in r.node.events)
         held = r.node.torque
@@ -128,7 +128,7 @@ def test_a_late_command_drops_the_torque_and_repeated_ones_latch_onto_the_virtua
         assert r.node.decision.mode == "VIRTUAL_ARB" and r.node.torque == pytest.approx(held, abs=1.0)
         r.reader.port.send("Controller_Mode_Request", {"RequestedMode": MODE["FF_PID"]})
         r.step(CAR, 60)
-        assert r.node.decision.mode == "FF_PID" and "LATCHED" not in r.node.decision.faults
+        assert r.node.decision.mode == "FF_PID" and Fault.LATCHED not in r.node.decision.faults
         rate = r.cfg.limits.rate_nm_per_s
         assert _max_step(r, late=set(late)) <= rate * DT + 1e-9
         first = [q for t, q in r.torques() if any(abs(t - x) < 1e-9 for x in late)]
@@ -154,7 +154,7 @@ def test_a_flapping_imu_latches_onto_the_virtual_bar_instead_of_flapping():
                 modes.append(r.node.decision.mode)
         drops = sum(a == "FF_PID" and b != "FF_PID" for a, b in zip(modes, modes[1:]))
         assert drops == 3, "three trips, then the latch"
-        assert modes[-1] == "VIRTUAL_ARB" and "LATCHED" in r.node.decision.faults
+        assert modes[-1] == "VIRTUAL_ARB" and Fault.LATCHED in r.node.decision.faults
         assert _max_step(r) <= r.cfg.limits.rate_nm_per_s * DT + 1e-9
     finally:
         r.close()

@@ -81,7 +81,7 @@ def run(t_in: np.ndarray, rows: np.ndarray) -> dict:
         out["torque"].append(last)
         out["state"].append(int(d.state))
         out["rung"].append(RUNGS.index(d.mode))
-        out["faults"].append(C.fault_mask(d.faults))
+        out["faults"].append(int(d.faults))
     return {k: np.array(v) for k, v in out.items()} | {"t": np.array(t_in), "rows": rows}
 
 

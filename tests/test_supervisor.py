@@ -2,16 +2,37 @@
 the gate (property tests)."""
 
 import math
+from dataclasses import replace
 
+import pytest
 from hypothesis import given, settings, strategies as st
 
 from palsctl.bus.receive import Health, MessageHealth
+from palsctl.config import Config
 from palsctl.contract import contract
 from palsctl.control.gate import gate
-from palsctl.safety import WATCHED, State, Supervisor
+from palsctl.safety import WATCHED, Fault, State, Supervisor
 
 NAMES = tuple(WATCHED)
 LIMITS = (166.0, 166.0, 165.0, 165.0)
+
+
+def supervisor(requested="PID", calibrated=True, **safety):
+    """The supervisor the daemon builds (``Supervisor.from_config``) from the
+    shipped safety configuration with ``safety`` replacing some of its fields."""
+    return Supervisor.from_config(replace(Config().safety, **safety), Config().loop.period, calibrated, requested)
+
+
+def test_the_supervisor_is_built_from_the_configuration_alone():
+    """One set of defaults: the configuration's (it had its own, ramp 0.05 s against
+    the configuration's 0.04 s; the daemon and the study always passed 0.04)."""
+    cfg = Config()
+    sup = Supervisor.from_config(cfg.safety, cfg.loop.period, True)
+    assert sup.ramp_time == cfg.safety.ramp_time_s == 0.04 and sup.recovery_cycles == cfg.safety.recovery_cycles
+    assert sup.command_deadline == cfg.safety.command_timeout_s - cfg.loop.period
+    assert (sup.latch_trips, sup.latch_window) == (cfg.safety.latch_trips, cfg.safety.latch_window_s)
+    with pytest.raises(TypeError):
+        Supervisor()                                 # no second set of defaults
 
 
 def health(bad=(), crc=0, counter=0, missing=(), range_errors=None):
@@ -41,7 +62,7 @@ def test_names_come_from_the_dbc():
 
 
 def test_init_needs_n_healthy_cycles_then_ramps_up():
-    sup = Supervisor(requested="PID", recovery_cycles=50, ramp_time=0.04)
+    sup = supervisor("PID", recovery_cycles=50, ramp_time_s=0.04)
     d = run(sup, 49)
     assert d.state == State.INIT and d.scale == 0.0
     d = run(sup, 1)
@@ -53,27 +74,27 @@ def test_init_needs_n_healthy_cycles_then_ramps_up():
 def test_a_required_message_missing_from_the_report_is_a_fault():
     """Deny by default: no report for IMU_Attitude is as bad as a stale one (the
     ladder starts on the rung that does not need it); an empty report is no rung."""
-    sup = Supervisor(requested="PID", recovery_cycles=5)
+    sup = supervisor("PID", recovery_cycles=5)
     d = run(sup, 20, missing=("IMU_Attitude",))
-    assert d.mode == "VIRTUAL_ARB" and d.state == State.DEGRADED and "ATTITUDE_STALE" in d.faults
-    sup = Supervisor(requested="PID", recovery_cycles=5)
+    assert d.mode == "VIRTUAL_ARB" and d.state == State.DEGRADED and Fault.ATTITUDE_STALE in d.faults
+    sup = supervisor("PID", recovery_cycles=5)
     d = run(sup, 20, missing=tuple(NAMES))
     assert d.state == State.INIT and d.scale == 0.0
-    assert {"IMU_STALE", "ATTITUDE_STALE", "RIDE_HEIGHT_STALE"} <= d.faults
+    assert Fault.IMU_STALE | Fault.ATTITUDE_STALE | Fault.RIDE_HEIGHT_STALE in d.faults
     run(sup, 10)
     d = run(sup, 1, missing=("IMU_Rate", "Ride_Height"))
     assert d.state == State.SAFE
 
 
 def test_lost_imu_and_ride_heights_ramp_to_zero_within_the_ramp_time_and_recover():
-    sup = Supervisor(requested="PID", recovery_cycles=20, ramp_time=0.04)
+    sup = supervisor("PID", recovery_cycles=20, ramp_time_s=0.04)
     run(sup, 100)
     d = None
     scales = []
     for k in range(30):
         d = sup.step(1.0 + k * 0.002, 0.002, health(bad=("IMU_Rate", "Ride_Height")), True)
         scales.append(d.scale)
-    assert d.state == State.SAFE and "IMU_STALE" in d.faults
+    assert d.state == State.SAFE and Fault.IMU_STALE in d.faults
     assert scales[19] == 0.0, "zero within 40 ms"
     assert all(a - b <= 0.05 + 1e-12 for a, b in zip([1.0] + scales, scales)), "a ramp, not a step"
     d = run(sup, 19, t0=2.0)
@@ -83,20 +104,20 @@ def test_lost_imu_and_ride_heights_ramp_to_zero_within_the_ramp_time_and_recover
 
 
 def test_a_range_error_is_reported_and_only_staleness_drives_safe():
-    sup = Supervisor(requested="PID", recovery_cycles=5)
+    sup = supervisor("PID", recovery_cycles=5)
     run(sup, 20)
     d = run(sup, 1, range_errors={"IMU_Attitude": 1})
-    assert "INPUT_RANGE" in d.faults and d.state == State.ACTIVE
+    assert Fault.INPUT_RANGE in d.faults and d.state == State.ACTIVE
     d = run(sup, 1, range_errors={"IMU_Attitude": 1})
-    assert "INPUT_RANGE" not in d.faults, "raised in the cycle the bad frame came"
+    assert Fault.INPUT_RANGE not in d.faults, "raised in the cycle the bad frame came"
     d = run(sup, 1, bad=("IMU_Attitude",), range_errors={"IMU_Attitude": 2})
-    assert {"INPUT_RANGE", "ATTITUDE_STALE"} <= d.faults, "a stale message's bad frames are reported too"
+    assert Fault.INPUT_RANGE | Fault.ATTITUDE_STALE in d.faults, "a stale message's bad frames are reported too"
     d = sup.step(1.0, 0.002, health(), False)            # non-finite inputs reached the step
-    assert "INPUT_RANGE" in d.faults and d.state == State.SAFE
+    assert Fault.INPUT_RANGE in d.faults and d.state == State.SAFE
 
 
 def test_missing_steering_degrades_ff_to_pid():
-    sup = Supervisor(requested="FF_PID", recovery_cycles=5)
+    sup = supervisor("FF_PID", recovery_cycles=5)
     run(sup, 40)
     d = run(sup, 1, bad=("Steering",))
     assert d.state == State.DEGRADED and d.mode == "PID" and d.scale == 1.0
@@ -107,34 +128,34 @@ def test_missing_steering_degrades_ff_to_pid():
 
 
 def test_stale_actuator_health_degrades_with_its_own_fault():
-    sup = Supervisor(requested="FF_PID", recovery_cycles=5)
+    sup = supervisor("FF_PID", recovery_cycles=5)
     run(sup, 40)
     d = run(sup, 1, bad=("Actuator_Health",))
-    assert d.state == State.DEGRADED and "ACTUATOR_HEALTH_STALE" in d.faults
+    assert d.state == State.DEGRADED and Fault.ACTUATOR_HEALTH_STALE in d.faults
     assert d.mode == "FF_PID" and d.scale == 1.0, "the mode keeps running; the state says its faults are unseen"
     assert run(sup, 1).state == State.ACTIVE
 
 
 def test_actuator_derating_degrades():
-    sup = Supervisor(requested="PID", recovery_cycles=5)
+    sup = supervisor("PID", recovery_cycles=5)
     run(sup, 40)
     d = sup.step(1.0, 0.002, health(), True, actuator_faults=contract().actuator_fault_bits["OVERTEMP"])
     assert d.state == State.DEGRADED and d.scale == 1.0
 
 
 def test_mode_requests_are_checked():
-    sup = Supervisor(requested="PID", ff_available=False)
+    sup = supervisor("PID", calibrated=False)
     assert not sup.request_mode("FF_PID", 0.0, "CAN")
     assert not sup.request_mode("TURBO", 0.0, "CAN")
     d = sup.step(0.0, 0.002, health(), True)
-    assert "MODE_REJECTED" in d.faults and "CALIBRATION_INVALID" in d.faults and sup.requested == "PID"
+    assert Fault.MODE_REJECTED in d.faults and Fault.CALIBRATION_INVALID in d.faults and sup.requested == "PID"
     assert any("known: OFF, PID, FF_PID, FF_SS_PID" in e.message for e in d.events)
-    assert "MODE_REJECTED" not in sup.step(0.002, 0.002, health(), True).faults
+    assert Fault.MODE_REJECTED not in sup.step(0.002, 0.002, health(), True).faults
     assert sup.request_mode("OFF", 0.0, "CAN") and sup.requested == "OFF"
 
 
 def test_actuator_fault_latches_until_off():
-    sup = Supervisor(requested="PID", recovery_cycles=1)
+    sup = supervisor("PID", recovery_cycles=1)
     run(sup, 5)
     d = sup.step(1.0, 0.002, health(), True, actuator_faults=0x2)
     assert d.state == State.FAULT and d.mode == "OFF"
@@ -147,10 +168,10 @@ def test_actuator_fault_latches_until_off():
 
 
 def test_an_invalid_torque_drives_safe():
-    sup = Supervisor(requested="PID", recovery_cycles=5)
+    sup = supervisor("PID", recovery_cycles=5)
     run(sup, 40)
     d = sup.step(1.0, 0.002, health(), True, torque_valid=False)
-    assert d.state == State.SAFE and "TORQUE_INVALID" in d.faults
+    assert d.state == State.SAFE and Fault.TORQUE_INVALID in d.faults
 
 
 # --- the gate -------------------------------------------------------------------
@@ -194,7 +215,7 @@ def test_the_ramp_scale_never_steps(seq):
     do, the scale stays in 0..1, moves at most dt / ramp_time per cycle, and
     only falls while the state does not run a law."""
     ramp, dt = 0.04, 0.002
-    sup = Supervisor(requested="FF_PID", recovery_cycles=3, ramp_time=ramp)
+    sup = supervisor("FF_PID", recovery_cycles=3, ramp_time_s=ramp)
     prev = 0.0
     for k, (bad, valid) in enumerate(seq):
         d = sup.step(k * dt, dt, health(bad=tuple(bad)), valid)

@@ -34,6 +34,7 @@ from ..estimation import SOURCES, make_estimator
 from .feedforward import Calibration, CalibrationError, actuator_ratings
 from .gains import DEFAULT, AttitudeGains
 from .inputs import all_finite
+from .modes import TABLE as MODE_TABLE
 from .pid import AttitudePID
 
 MODES = contract().requestable_modes     # the DBC's RequestedMode table: OFF, PID, FF_PID, FF_SS_PID (the ladder's VIRTUAL_ARB rung is not a Controller mode)
@@ -108,7 +109,7 @@ class Controller:
                  gains: dict[str, AttitudeGains] | None = None, estimator=None, accel_source: str = "kalman"):
         if mode not in MODES:
             raise ValueError(f"mode: {mode!r} not one of {', '.join(MODES)}")
-        if mode.startswith("FF") and calibration is None:
+        if MODE_TABLE[mode].calibration and calibration is None:
             raise CalibrationError(f"mode {mode} needs a valid calibration file (PID and OFF do not)")
         self.mode = mode
         self.calibration = calibration

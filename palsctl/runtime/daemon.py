@@ -258,7 +258,7 @@ class Daemon:
         start = node.torque
         d = node.decision
         state = State.FAULT if d is not None and d.state == State.FAULT else State.STOPPING
-        faults = c.fault_mask(d.faults) if d is not None else 0
+        faults = int(d.faults) if d is not None else 0
         status = {"Mode": c.mode_values["OFF"], "State": int(state), "Faults": faults,
                   "Overruns": min(node.overruns, 65535), "LostCorners": node.supervisor.corners.mask}
         status_every = max(1, round(c.codec.spec("Controller_Status").period / period))

@@ -54,11 +54,11 @@ from ..control.inputs import all_finite
 from ..control.virtual_arb import VirtualAntiRollBar
 from ..errors import ConfigError
 from ..estimation import make_estimator
-from ..safety import REQUIRED, Decision, State, Supervisor
+from ..control.modes import FEEDFORWARD_MODES, TABLE as MODE_TABLE
+from ..safety import REQUIRED, Decision, State, Supervisor, fault_names
 from ..telemetry.schemas import to_ns
 
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
-PID_FIELDS = frozenset({"roll", "pitch", "roll_rate", "pitch_rate"})     # what the PID rung reads
 RUNNING = (State.ACTIVE, State.DEGRADED)
 GRID_EPS = 1e-6          # [s] float slack when comparing loop time with a schedule
 
@@ -70,7 +70,7 @@ def load_calibration_for(config: Config, log=None) -> Calibration | None:
     try:
         return load_calibration(path, config.vehicle_id)
     except CalibrationError as exc:
-        if config.control.mode.startswith("FF"):
+        if MODE_TABLE[config.control.mode].calibration:
             raise ConfigError(f"control.calibration: mode {config.control.mode} needs a valid calibration: {exc}") \
                 from None
         if log is not None:
@@ -119,20 +119,14 @@ class ControlStep:
         self.estimator = None        # runs every cycle whichever mode is active; shared by the FF modes
         if calibration is not None:
             self.estimator = make_estimator(config.control.accel_source, calibration, self.period, compiled)
-            for mode in (m for m in c.modes if m.startswith("FF")):
+            for mode in FEEDFORWARD_MODES:
                 self.laws[mode] = Controller(mode, calibration, self.period, gains, estimator=self.estimator)
             self.laws["VIRTUAL_ARB"] = VirtualAntiRollBar(calibration.facts, config.control.virtual_arb_gain)
         # the gate's slew per frame, whatever the time since the last one (a stall never buys a bigger
         # step): the rate limit, the virtual bar's own on its rung
         self._max_step = {rung: self.limits.rate * self.period for rung in c.modes}
         self._max_step["VIRTUAL_ARB"] = config.control.virtual_arb_rate_nm_per_s * self.period
-        self.supervisor = Supervisor(requested="OFF", ff_available=calibration is not None,
-                                     ramp_time=s.ramp_time_s, recovery_cycles=s.recovery_cycles,
-                                     overrun_limit_per_s=s.overrun_limit_per_s,
-                                     command_deadline=s.command_timeout_s - self.period,
-                                     latch_trips=s.latch_trips, latch_window=s.latch_window_s,
-                                     arb_available="VIRTUAL_ARB" in self.laws,
-                                     allocation=calibration is not None)
+        self.supervisor = Supervisor.from_config(s, self.period, calibrated=calibration is not None)
         self.facts = calibration.facts if calibration is not None else None
         self.supervisor.request_mode(config.control.mode, 0.0, "configuration")
         self.telemetry = telemetry
@@ -242,7 +236,7 @@ class ControlStep:
         self.supervisor.corners.note_command(self.torque)
         self.decision, self.health, self.t = d, health, t
         self.cycles += 1
-        self._latched |= c.fault_mask(d.faults)
+        self._latched |= int(d.faults)
         return StepOutput(self.torque, d, self._status_due(t, d), self._telemetry(t, m, d) if self.telemetry else ())
 
     def _slew(self) -> float:
@@ -263,12 +257,14 @@ class ControlStep:
         return allocate(self.facts, heights, law, set(lost), have, self.limits.torque)
 
     def _rung_inputs(self, rung: str, m, finite: bool):
-        """The inputs for ``rung``'s law: the PID reads attitude and rates only, so
-        what it does not read (a lost IMU accel, ride heights) is zeroed rather
-        than refused; the virtual bar checks its ride heights itself."""
+        """The inputs for ``rung``'s law: the PID reads attitude and rates only
+        (``control.modes``), so what it does not read (a lost IMU accel, ride
+        heights) is zeroed rather than refused; the virtual bar checks its ride
+        heights itself."""
         if finite or rung != "PID":
             return m
-        return m._replace(**{f: 0.0 for f in m._fields if f not in PID_FIELDS})
+        reads = MODE_TABLE[rung].reads
+        return m._replace(**{f: 0.0 for f in m._fields if f not in reads})
 
     def _finite_where_valid(self, m, health) -> bool:
         msgs = health.messages
@@ -347,5 +343,5 @@ class ControlStep:
         d = self.decision
         return {"t_ns": to_ns(self.t), "state": d.state.name if d else "INIT",
                 "mode": d.mode if d else "OFF", "requested_mode": self.supervisor.requested,
-                "faults": sorted(d.faults) if d else [], "scale": d.scale if d else 0.0,
+                "faults": fault_names(d.faults) if d else [], "scale": d.scale if d else 0.0,
                 "overruns": self.overruns, "cycles": self.cycles}
