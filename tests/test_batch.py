@@ -8,7 +8,7 @@ import pytest
 from palsctl.bus.receive import Transmitter
 from palsctl.control.feedforward import default_calibration_path, load_calibration
 from palsctl.runtime.batch import BatchController
-from palsctl.runtime.step import GRID_EPS, ControlStep
+from palsctl.runtime.step import GRID_EPS, ControlStep, InputReader
 from helpers import measurements
 
 CAL = load_calibration(default_calibration_path(), "pals-suv")
@@ -18,7 +18,8 @@ MEASURED = ("meas_torque_fl", "meas_torque_fr", "meas_torque_rl", "meas_torque_r
 @pytest.mark.slow
 def test_quantised_inputs_give_the_torques_of_e2e_checked_frames():
     batch = BatchController(mode="FF_PID", calibration=CAL)
-    framed = ControlStep(batch.config, CAL, telemetry=False, compiled=True)
+    framed = ControlStep(batch.config, CAL, compiled=True)
+    reader = InputReader(batch.config, framed.contract)
     tx = Transmitter(framed.contract.codec)
     due = {spec.name: 0.0 for spec in batch._send}
     torques = []
@@ -35,11 +36,11 @@ def test_quantised_inputs_give_the_torques_of_e2e_checked_frames():
             if t + GRID_EPS >= due[spec.name]:
                 while due[spec.name] <= t + GRID_EPS:
                     due[spec.name] += spec.period
-                framed.rx.on_frame(spec.frame_id, tx.payload(spec.name, values[spec.name]), t)
+                reader.rx.on_frame(spec.frame_id, tx.payload(spec.name, values[spec.name]), t)
         got = batch.update(m, t)
-        ref = framed(t, t - (k - 1) * 0.002 if k else 0.002).torque      # the period as the batch takes it
+        ref = framed(reader.read(t, t - (k - 1) * 0.002 if k else 0.002)).torque   # the period as the batch takes it
         assert got == ref, k
-        assert {n: s.values for n, s in batch.step.rx.states.items()} == \
-               {n: s.values for n, s in framed.rx.states.items()}, k
+        assert {n: s.values for n, s in batch.reader.rx.states.items()} == \
+               {n: s.values for n, s in reader.rx.states.items()}, k
         torques.append(got)
     assert batch.step.decision.mode == "FF_PID" and max(abs(x[0]) for x in torques) > 10.0

@@ -33,6 +33,8 @@ class Rig:
         self.reader = BusReader(self.buses[1])
         self.k = 0
         self.gap = 0.0                # extra time before the next cycle [s] (a late command)
+        self.overruns = 0             # periods the loop skipped before the next cycle (as the daemon passes it)
+        self.requests = []            # ((mode, source), ...) for the next cycle (as from zenoh)
 
     def step(self, m, n=1):
         for _ in range(n):
@@ -40,7 +42,8 @@ class Rig:
             self.plant.send(m)
             self.node.drain(t)
             dt, self.gap = DT + self.gap, 0.0
-            self.node.cycle(t, dt)
+            self.node.cycle(t, dt, self.overruns, tuple(self.requests))
+            self.overruns, self.requests = 0, []
             self.reader.read(t)
             self.k += 1
         return self.node.torque
@@ -168,7 +171,7 @@ def test_mode_handover_never_steps_the_torque(rig):
     """PID -> FF_PID -> PID while ACTIVE with torque: the new controller starts
     from the last command and the gate's rate limit holds every cycle."""
     turn = TURN._replace(roll=math.radians(0.1))       # the PID's integral stays off the torque limit
-    rig.node.step.request_mode("PID", 0.0, "test")
+    rig.requests.append(("PID", "test"))
     rig.step(turn, 300)
     assert rig.node.decision.mode == "PID" and 5 < min(abs(x) for x in rig.node.torque)
     assert max(abs(x) for x in rig.node.torque) < 0.5 * min(rig.cfg.limits.torque_nm)
@@ -197,7 +200,7 @@ def test_actuator_derating_degrades_and_keeps_torque(rig):
 def test_overruns_degrade_but_keep_the_torque(rig):
     rig.step(TURN, 300)
     before = rig.node.torque
-    rig.node.step.note_overrun(rig.k * DT, 60)        # 60 missed periods within a second > the limit of 50
+    rig.overruns = 60                                  # 60 missed periods within a second > the limit of 50
     rig.step(TURN, 30)
     assert rig.node.decision.state.name == "DEGRADED" and rig.node.torque == pytest.approx(before, abs=2.0)
     assert rig.statuses()[-1]["Faults"] & CONTRACT.fault_bits["OVERRUN"]
@@ -239,7 +242,7 @@ FAULT_CAUSES = {
     "COUNTER_ERROR": lambda r: [r.plant.port.tx.next_counter("IMU_Accel") for _ in range(3)],   # a jump of 4
     "ESTIMATOR": lambda r: setattr(r.node.step, "estimator", Unhealthy(r.node.step.estimator)),
     "ACTUATOR_FAULT": lambda r: setattr(r.plant, "actuator_faults", CONTRACT.actuator_fault_bits["OVERCURRENT"]),
-    "OVERRUN": lambda r: r.node.step.note_overrun(r.k * DT, 60),
+    "OVERRUN": lambda r: setattr(r, "overruns", 60),
     "INPUT_RANGE": lambda r: r.plant.override.update({"IMU_Accel": {"AccelX": 35.0}}),
     "MODE_REJECTED": lambda r: r.reader.port.send_frame(
         CONTRACT.codec.spec("Controller_Mode_Request").frame_id,

@@ -174,12 +174,13 @@ def test_kalman_source_runs_in_the_node_every_cycle():
         m = measurements(steering_wheel_angle=math.radians(25.0), vehicle_speed=27.0, accel_y=4.0,
                          yaw_rate=4.0 / 27.0)
         for k in range(300):
+            requests = ()
             if k == 200:
                 ay_ff = node.step.output.ay
-                node.step.request_mode("PID", k * 0.002, "test")     # the filter keeps running under PID
+                requests = (("PID", "test"),)                        # the filter keeps running under PID
             plant.send(m)
             node.drain(k * 0.002)
-            node.cycle(k * 0.002, 0.002)
+            node.cycle(k * 0.002, 0.002, requests=requests)
     finally:
         a.shutdown()
         b.shutdown()

@@ -82,7 +82,7 @@ def test_twenty_isolated_overruns_in_a_second_never_leave_active():
         r.step(CAR, 300)
         before = r.node.torque
         for _ in range(20):                                  # 20 over 1 s: one every 50 ms
-            r.node.step.note_overrun(r.k * DT, 1)
+            r.overruns = 1
             r.gap = DT
             r.step(CAR, 25)
             assert r.node.decision.state.name == "ACTIVE"

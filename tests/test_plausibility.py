@@ -79,7 +79,7 @@ def test_the_plants_hard_manoeuvres_are_never_rejected(car, manoeuvre):
     man = StepSteer() if manoeuvre == "step-steer" else make_fishhook(float(manoeuvre.split("-")[1]))
     rec = _Recorder(BatchController(mode="FF_PID") if car == "pals" else None)
     simulate(load_vehicle(car), man, rec)
-    states = rec.watch.step.rx.states
+    states = rec.watch.reader.rx.states
     assert sum(s.accepted for s in states.values()) > 1000
     assert {n: s.range_errors for n, s in states.items() if s.range_errors} == {}
 
@@ -141,7 +141,7 @@ def test_the_issue_probe_a_30_degree_roll_frame_every_200_ms():
             faults = 0
             for v in r.statuses():
                 faults |= int(v["Faults"])
-            rejected = r.node.step.rx.states["IMU_Attitude"].change_errors
+            rejected = r.node.rx.states["IMU_Attitude"].change_errors
         finally:
             r.close()
     assert rejected == 5 and faults & CONTRACT.fault_bits["INPUT_RANGE"]
@@ -157,6 +157,6 @@ def test_one_frame_just_inside_the_bound(field, dbc_value, steps):
     at most ``steps`` rate steps (the D term spreads a gyro frame over two)."""
     s = SIGNALS[field]
     run, c = _run({field: getattr(CAR, field) + dbc_value * s.factor})      # a change from the car's value
-    assert c.step.rx.states[s.message].range_errors == 0
+    assert c.reader.rx.states[s.message].range_errors == 0
     departure = max(max(abs(a - b) for a, b in zip(q, p)) for q, p in zip(run, BASE))
     assert departure <= steps * STEP + 1.0, departure

@@ -86,15 +86,10 @@ def run(t_in: np.ndarray, rows: np.ndarray) -> dict:
 
 
 def cycle(batch, m, t, can, requests, overruns):
-    """One cycle through the step's side doors (the code before the refactor)."""
-    step = batch.step
-    step.can_state = can
-    for mode in requests:
-        step.request_mode(mode, t, "test")
-    if overruns:
-        step.note_overrun(t, overruns)
-    torque = batch.update(m, t)
-    return torque, step.decision
+    """One cycle: the CAN state, overruns and mode requests in the step's inputs
+    (before issue 19's refactor they went through the step's side doors)."""
+    torque = batch.update(m, t, can, overruns, tuple((mode, "test") for mode in requests))
+    return torque, batch.step.decision
 
 
 # Differences the refactor made on purpose: (from, to [s], largest [N m], why). Everything else agrees

@@ -39,7 +39,7 @@ import dataclasses
 from ..config import Config
 from ..contract import contract as default_contract
 from ..control.feedforward import Calibration
-from .step import GRID_EPS, ControlStep, load_calibration_for
+from .step import GRID_EPS, ControlStep, InputReader, load_calibration_for
 
 AMBIENT_C = 25.0
 
@@ -54,7 +54,8 @@ class BatchController:
         self.contract = c = default_contract()
         if calibration is None:
             calibration = load_calibration_for(config)
-        self.step = ControlStep(config, calibration, c, telemetry=False, compiled=True, gains=gains)
+        self.step = ControlStep(config, calibration, c, compiled=True, gains=gains)
+        self.reader = InputReader(config, c)
         codec = c.codec
         self._send = tuple(s for s in codec.messages if "PLANT" in s.senders and "PALSCTL" in s.receivers)
         self._due = {s.name: 0.0 for s in self._send}
@@ -74,16 +75,19 @@ class BatchController:
     def mode(self) -> str:
         return self.config.control.mode
 
-    def update(self, m, t: float) -> tuple:
+    def update(self, m, t: float, can_state: str = "error-active", overruns: int = 0,
+               requests: tuple = ()) -> tuple:
         """One control period at time ``t`` [s] with the sensor sample ``m`` (SI,
-        the ControllerInputs fields): the gated torque command [N m]."""
+        the ControllerInputs fields): the gated torque command [N m].
+        ``can_state``, ``overruns``, ``requests``: as the daemon's loop passes
+        them (``StepInputs``; the studies' scripts)."""
         c = self.contract
         values = c.to_bus(m)
         values["Actuator_Health"] = self._health
         if self.reports:
             values["Actuator_Health"] = {**self._health, **{f"Fault{corner}": bits for corner, (start, bits)
                                                            in self.reports.items() if t >= start}}
-        rx = self.step.rx
+        rx = self.reader.rx
         for spec in self._send:
             if t + GRID_EPS >= self._due[spec.name]:
                 while self._due[spec.name] <= t + GRID_EPS:
@@ -92,4 +96,4 @@ class BatchController:
                     rx.on_values(spec.name, self._quantise(spec, values[spec.name]), t)
         dt = self.step.period if self._t_prev is None else t - self._t_prev
         self._t_prev = t
-        return self.step(t, dt).torque
+        return self.step(self.reader.read(t, dt, can_state, 0, overruns, requests)).torque

@@ -162,6 +162,7 @@ class Daemon:
         deadline = time.monotonic() + period
         last_ping = last_status = time.monotonic()
         t_prev = None
+        skipped = 0
         while not self.stop_event.is_set():
             if cfg.clock == "timer":
                 now = time.monotonic()
@@ -172,7 +173,6 @@ class Daemon:
                 node.wake_latency_ns = int(late * 1e9)
                 if late >= period:
                     skipped = int(late // period)
-                    node.step.note_overrun(now, skipped)
                     deadline += skipped * period
                 node.drain(now)
             else:
@@ -185,10 +185,12 @@ class Daemon:
                     return f"no trigger frame for {self.idle_exit:.1f} s"
             dt = period if t_prev is None else now - t_prev
             t_prev = self._t = now
-            if self.telemetry is not None:
-                while self.telemetry.mode_requests:
-                    node.step.request_mode(self.telemetry.mode_requests.popleft(), now, "zenoh")
-            node.cycle(now, dt)
+            requests = ()
+            if self.telemetry is not None and self.telemetry.mode_requests:
+                queue = self.telemetry.mode_requests
+                requests = tuple((queue.popleft(), "zenoh") for _ in range(len(queue)))
+            node.cycle(now, dt, skipped, requests)
+            skipped = 0
             if self.controller_hook is not None:
                 self.controller_hook(self, now)
             last_ping = self._ping(last_ping, wd_every)

@@ -1,11 +1,13 @@
 """The control step bound to its I/O: a bus port, a telemetry sink, the journal.
 
-``ControlNode.cycle(t, dt)`` runs the pure ``ControlStep`` and writes what it
-decided: ``Rocker_Torque_Cmd`` every cycle, ``Controller_Status`` when the step
-says one is due, telemetry into the non-blocking sink, events and bus trouble
-into the journal (rate-limited). ``drain(t)`` feeds the waiting frames into the
-step's receive states. Time comes from the caller (the daemon's loop, or a
-test's lockstep clock).
+``ControlNode.cycle(t, dt, overruns, requests)`` reads the step's inputs
+(``InputReader``: the receive states, the port's CAN state and foreign-frame
+count, what the loop passes), runs the pure ``ControlStep`` and writes what it
+decided: ``Rocker_Torque_Cmd`` every cycle, ``Controller_Status`` when its grid
+says one is due (``StepRecords``), telemetry into the non-blocking sink, events
+and bus trouble into the journal (rate-limited). ``drain(t)`` feeds the waiting
+frames into the receive states. Time comes from the caller (the daemon's loop,
+or a test's lockstep clock).
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ from ..contract import Contract
 from ..control.feedforward import Calibration
 from .journal import EVENT_LEVELS
 from .ratelimit import RateLimitedLog
-from .step import ControlStep
+from .records import StepRecords
+from .step import ControlStep, InputReader
 
 log = logging.getLogger("palsctl")
 BUS_TROUBLE = ("receive_errors", "extended", "error_frames", "error_passive", "bus_off", "remote_frames",
@@ -32,6 +35,8 @@ class ControlNode:
                  contract: Contract | None = None):
         self.step = ControlStep(config, calibration, contract)
         self.contract = self.step.contract
+        self.reader = InputReader(config, self.contract)
+        self.records = StepRecords(config, self.contract, self.step)
         self.port = port
         self.sink = sink
         self.journal = RateLimitedLog(log)
@@ -56,7 +61,7 @@ class ControlNode:
 
     @property
     def rx(self):
-        return self.step.rx
+        return self.reader.rx
 
     @property
     def cycles(self) -> int:
@@ -68,22 +73,26 @@ class ControlNode:
 
     # --- I/O ---------------------------------------------------------------------------
     def drain(self, t: float) -> int:
-        return self.port.drain(self.step.rx, t)
+        return self.port.drain(self.reader.rx, t)
 
-    def cycle(self, t: float, dt: float) -> tuple:
+    def cycle(self, t: float, dt: float, overruns: int = 0, requests: tuple = ()) -> tuple:
+        """One cycle at ``t`` [s], ``dt`` [s] after the last; ``overruns``: periods
+        the loop skipped before it; ``requests``: ((mode, source), ...) from the
+        loop's other channels (zenoh)."""
         t0 = time.perf_counter_ns()
-        self.step.can_state = self.port.can.state
-        self.step.foreign_frames = self.port.foreign
-        out = self.step(t, dt)
+        inputs = self.reader.read(t, dt, self.port.can.state, self.port.foreign, overruns, requests)
+        out = self.step(inputs)
         self.port.send("Rocker_Torque_Cmd", self.contract.torque_values(out.torque))
-        if out.status is not None:
-            self.port.send("Controller_Status", out.status)
+        status = self.records.status_due(t, out.decision)
+        if status is not None:
+            self.port.send("Controller_Status", status)
+        telemetry = self.records.telemetry(inputs, out)
         self.compute_ns = time.perf_counter_ns() - t0
         for e in out.decision.events:
             self.events.append(e)
             self.journal.log(e.kind, EVENT_LEVELS[e.level], e.message, t)
         self._journal_bus_trouble(t)
-        for key, payload in out.telemetry:
+        for key, payload in telemetry:
             if key == "telemetry/loop":
                 payload.update(compute_us=self.compute_ns / 1000, wake_latency_us=self.wake_latency_ns / 1000,
                                telemetry_dropped=self.sink.dropped,
@@ -107,4 +116,4 @@ class ControlNode:
                              f"bus: {h.range_errors} frames with values out of range so far ({bad})", t)
 
     def status(self) -> dict:
-        return self.step.status()
+        return self.records.status()

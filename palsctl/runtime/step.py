@@ -16,24 +16,25 @@ period after a handover, at most five periods); the gate (``control.gate``)
 alone saturates and slews, and its saturation flags go back to the PID's
 anti-windup on the next cycle. The gate's rate limit is per frame: at most
 ``limits.rate_nm_per_s`` (on the virtual bar's rung its own
-``control.virtual_arb_rate_nm_per_s``) times the nominal period from the last command, whatever time passed (a stall of the
-loop never buys a bigger step). After a gap longer than the actuators' command
-timeout (``safety.command_timeout_s``) the actuators have fallen to their
-fail-safe and apply zero (the DBC's Rocker_Torque_Cmd comment), so the gate
-starts from zero and the torque ramps up from there.
+``control.virtual_arb_rate_nm_per_s``) times the nominal period from the last
+command, whatever time passed (a stall of the loop never buys a bigger step).
+After a gap longer than the actuators' command timeout
+(``safety.command_timeout_s``) the actuators have fallen to their fail-safe and
+apply zero (the DBC's Rocker_Torque_Cmd comment), so the gate starts from zero
+and the torque ramps up from there.
 
-The caller feeds frames into ``step.rx`` (the receive states, one per expected
-message) and calls ``step(t, dt)`` with the loop's time [s] and the period that
-passed [s]; nothing here does I/O or reads a clock. The daemon's loop (through
-``node.ControlNode``) and the batch simulator (through ``batch.BatchController``)
-call the same step with the same configuration, so a study's figure is the
-shipped daemon's figure.
+``step(inputs)`` is pure in its signature: one ``StepInputs`` value carries the
+cycle's time, its period, the decoded inputs and their health, the CAN
+controller's state, the overruns and the mode requests; ``InputReader`` builds
+it from the receive states that the I/O side feeds (frames on the daemon,
+quantised values in the batch). Nothing here does I/O or reads a clock. The
+daemon's loop (through ``node.ControlNode``) and the batch simulator (through
+``batch.BatchController``) call the same step with the same configuration, so
+a study's figure is the shipped daemon's figure.
 
-It returns the gated torque command, the supervisor's decision, the
-``Controller_Status`` values when one is due (on its own grid of the DBC period,
-fault bits latched since the last one, so a one-cycle fault is on the bus), and
-the telemetry records (the ``telemetry/loop`` record carries the step's own
-counters; the I/O side adds what it measured).
+It returns the gated torque command, the supervisor's decision and the running
+law's intent; ``records.StepRecords`` turns them into Controller_Status and
+telemetry.
 """
 
 from __future__ import annotations
@@ -42,21 +43,20 @@ import math
 from collections import deque
 from typing import NamedTuple
 
-from ..bus.receive import Receiver, RxLimits
+from ..bus.receive import Health, Receiver, RxLimits
 from ..config import Config
 from ..contract import Contract, contract as default_contract
 from ..control.allocation import allocate
-from ..control.controller import Controller, LawInputs, TorqueLimits
+from ..control.controller import Controller, ControllerOutput, LawInputs, TorqueLimits
 from ..control.feedforward import (Calibration, CalibrationError, actuator_ratings, default_calibration_path,
                                    load_calibration)
 from ..control.gate import NO_SATURATION, gate
-from ..control.inputs import all_finite
+from ..control.inputs import ControllerInputs, all_finite
 from ..control.virtual_arb import VirtualAntiRollBar
 from ..errors import ConfigError
 from ..estimation import make_estimator
 from ..control.modes import FEEDFORWARD_MODES, TABLE as MODE_TABLE
-from ..safety import REQUIRED, Decision, State, Supervisor, fault_names
-from ..telemetry.schemas import to_ns
+from ..safety import REQUIRED, Decision, State, Supervisor
 
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
 RUNNING = (State.ACTIVE, State.DEGRADED)
@@ -91,16 +91,88 @@ def configured_limits(config: Config, calibration: Calibration | None) -> Torque
                           f"actuator peak {peak} N m ({exc})") from None
 
 
+class StepInputs(NamedTuple):
+    """Everything one cycle reads: the step's only input (``InputReader.read``
+    builds it from the receive states and what the loop measured)."""
+
+    t: float                    # the loop's time [s]
+    dt: float                   # since the previous cycle [s] (a late command beyond the deadline)
+    health: Health              # the receive states' health at t
+    m: ControllerInputs         # the decoded inputs, SI (a never-received optional message: zeros)
+    corner_faults: tuple | None  # Actuator_Health's fault bits per corner (None: the report is not valid)
+    measured_new: bool          # an Actuator_Status frame arrived since the last cycle
+    can_state: str = "error-active"   # the CAN controller's fault confinement (bus.canerror)
+    foreign_frames: int = 0     # frames of our IDs we did not send, so far (BusPort.foreign)
+    overruns: int = 0           # periods the loop skipped just before this cycle
+    mode_requests: tuple = ()   # ((mode, source), ...) in arrival order
+
+
 class StepOutput(NamedTuple):
     torque: tuple               # gated Rocker_Torque_Cmd [N m], the contract's corner order
     decision: Decision
-    status: dict | None         # Controller_Status signal values when one is due, else None
-    telemetry: tuple            # ((key, payload), ...) for the telemetry sink
+    law: ControllerOutput | None   # the running law's intent and parts (None: no law ran)
+
+
+class InputReader:
+    """The step's input edge: the receive states (``rx``, one per expected
+    message; the I/O side feeds frames or decoded values into them) read into
+    one ``StepInputs`` a cycle. A Controller_Mode_Request frame (or a refused
+    one: out of range) becomes a mode request after those the loop passes."""
+
+    def __init__(self, config: Config, contract: Contract | None = None):
+        self.contract = c = contract or default_contract()
+        s = config.safety
+        self.rx = Receiver.for_node(c.codec, "PALSCTL", RxLimits(s.stale_periods, s.max_counter_delta), c.ranges,
+                                    c.steps)
+        self._optional = set(c.input_messages) - set(REQUIRED)
+        self._zeros = {n: dict.fromkeys(c.codec.spec(n).signals, 0.0) for n in self._optional}
+        self._mode_names = {v: k for k, v in c.mode_values.items()}
+        self._ah_faults = tuple(f"Fault{corner}" for corner in c.corners)
+        self._req = self.rx.states["Controller_Mode_Request"]
+        self._req_seen = (0, 0)               # (accepted, range_errors) of the mode request already handled
+        self._status_rx = self.rx.states["Actuator_Status"]
+        self._status_seen = 0                 # Actuator_Status frames already handed on
+
+    def read(self, t: float, dt: float, can_state: str = "error-active", foreign_frames: int = 0,
+             overruns: int = 0, requests: tuple = ()) -> StepInputs:
+        """The cycle's inputs at ``t`` [s], ``dt`` [s] after the previous one;
+        ``requests``: ((mode, source), ...) from the loop's other channels."""
+        health = self.rx.health(t)
+        corner_faults = None
+        if health.messages["Actuator_Health"].valid:
+            ah = self.rx.values("Actuator_Health")
+            corner_faults = tuple(int(ah[name]) for name in self._ah_faults)
+        measured_new = self._status_rx.accepted != self._status_seen
+        self._status_seen = self._status_rx.accepted
+        return StepInputs(t, dt, health, self.contract.inputs_from(self._values), corner_faults, measured_new,
+                          can_state, foreign_frames, overruns, tuple(requests) + self._can_requests())
+
+    def _can_requests(self) -> tuple:
+        req = self._req
+        seen = (req.accepted, req.range_errors)
+        if seen == self._req_seen:
+            return ()
+        out = []
+        if req.range_errors != self._req_seen[1]:
+            out.append(("<out of range>", "CAN Controller_Mode_Request"))
+        if req.accepted != self._req_seen[0]:
+            v = int(req.values["RequestedMode"])
+            out.append((self._mode_names.get(v, f"value {v}"), "CAN Controller_Mode_Request"))
+        self._req_seen = seen
+        return tuple(out)
+
+    def _values(self, name: str):
+        """Last valid values; a never-received optional message reads as zeros (the
+        supervisor tracks its health separately), a required one as missing."""
+        v = self.rx.values(name)
+        if v is None and name in self._optional:
+            return self._zeros[name]
+        return v
 
 
 class ControlStep:
     def __init__(self, config: Config, calibration: Calibration | None, contract: Contract | None = None,
-                 telemetry: bool = True, compiled: bool = False, gains: dict | None = None):
+                 compiled: bool = False, gains: dict | None = None):
         """``compiled``: the estimator's numeric kernels through numba when it is
         installed (the batch simulator; the daemon runs them interpreted).
         ``gains``: a gain set (``palsctl.control.gains``) replacing the
@@ -109,8 +181,6 @@ class ControlStep:
         self.config = config
         self.contract = c = contract or default_contract()
         s = config.safety
-        self.rx = Receiver.for_node(c.codec, "PALSCTL", RxLimits(s.stale_periods, s.max_counter_delta), c.ranges,
-                                  c.steps)
         self.limits = configured_limits(config, calibration)
         self.period = 1.0 / config.loop.rate_hz
         self._command_timeout = s.command_timeout_s
@@ -129,29 +199,11 @@ class ControlStep:
         self.supervisor = Supervisor.from_config(s, self.period, calibrated=calibration is not None)
         self.facts = calibration.facts if calibration is not None else None
         self.supervisor.request_mode(config.control.mode, 0.0, "configuration")
-        self.telemetry = telemetry
-        self._optional = set(c.input_messages) - set(REQUIRED)
-        self._zeros = {n: dict.fromkeys(c.codec.spec(n).signals, 0.0) for n in self._optional}
-        self._mode_names = {v: k for k, v in c.mode_values.items()}
-        self._ah_faults = tuple(f"Fault{corner}" for corner in c.corners)
-        self._req = self.rx.states["Controller_Mode_Request"]
-        self._status_rx = self.rx.states["Actuator_Status"]
-        self._status_seen = 0                 # Actuator_Status frames already judged by the corner monitor
         self._law_key = ("OFF", 0)            # (rung, lost corners): a change crossfades
-        self._req_seen = (0, 0)               # (accepted, range_errors) of the mode request already handled
-        self._status_period = c.codec.spec("Controller_Status").period
-        self._next_status: float | None = None
-        self._latched = 0                     # fault bits since the last Controller_Status
-        self._tel_period = 1.0 / config.telemetry.rate_hz
-        self._next_tel = 0.0
-        self._next_status_tel = 0.0
-        self._last_status_key = None
         self._overrun_times: deque = deque()
         self._mode = "OFF"
         self._ramp = s.ramp_time_s
         self._fade, self._fade_from = 1.0, ZERO4     # rung crossfade: weight of the new law, the command it left
-        self.can_state = "error-active"              # the CAN controller's state, set by the I/O side
-        self.foreign_frames = 0                      # frames of our IDs we did not send, set by the I/O side
         self._proposed = ZERO4
         self._saturated = NO_SATURATION       # the gate's flags of the last cycle: the PID's anti-windup
         self._law_t: float | None = None      # when the running law last ran (None: since a handover)
@@ -164,37 +216,22 @@ class ControlStep:
         self.cycles = 0
         self.overruns = 0
 
-    # --- inputs from the loop ---------------------------------------------------------
-    def request_mode(self, mode: str, t: float, source: str) -> bool:
-        return self.supervisor.request_mode(mode, t, source)
-
-    def note_overrun(self, t: float, skipped: int) -> None:
-        """The loop missed ``skipped`` periods at ``t``: counted; more than
-        ``safety.overrun_limit_per_s`` of them within 1 s make the state DEGRADED
-        (the torque stays: only a late command, seen through ``dt``, drops it)."""
-        self.overruns += skipped
-        for _ in range(min(skipped, 1000)):
-            self._overrun_times.append(t)
-
     # --- the cycle ----------------------------------------------------------------
-    def __call__(self, t: float, dt: float) -> StepOutput:
-        c = self.contract
-        health = self.rx.health(t)
-        self._mode_request(t)
-        m = c.inputs_from(self._values)
+    def __call__(self, inputs: StepInputs) -> StepOutput:
+        t, dt, health, m = inputs.t, inputs.dt, inputs.health, inputs.m
+        for mode, source in inputs.mode_requests:
+            self.supervisor.request_mode(mode, t, source)
+        if inputs.overruns:
+            self._note_overruns(t, inputs.overruns)
         finite = all_finite(m)
         valid = finite or self._finite_where_valid(m, health)     # NaN only from messages the ladder skips
-        act_faults, corner_faults = 0, None
-        if health.messages["Actuator_Health"].valid:
-            ah = self.rx.values("Actuator_Health")
-            corner_faults = tuple(int(ah[name]) for name in self._ah_faults)
+        act_faults, corner_faults = 0, inputs.corner_faults
+        if corner_faults is not None:
             for bits in corner_faults:
                 act_faults |= bits
         measured = None
         if health.messages["Actuator_Status"].valid:
             measured = (m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr)
-        measured_new = self._status_rx.accepted != self._status_seen
-        self._status_seen = self._status_rx.accepted
         while self._overrun_times and self._overrun_times[0] < t - 1.0:
             self._overrun_times.popleft()
         accel = None
@@ -202,10 +239,10 @@ class ControlStep:
             accel = self.estimator.update(m, t)
         estimator_ok = self.estimator is None or self.estimator.healthy
         d = self.supervisor.step(t, dt, health, valid, act_faults, len(self._overrun_times), estimator_ok,
-                                 self._torque_valid, self.can_state, self.foreign_frames,
-                                 corner_faults, measured, measured_new)
+                                 self._torque_valid, inputs.can_state, inputs.foreign_frames,
+                                 corner_faults, measured, inputs.measured_new)
         lost = self.supervisor.corners.lost
-        self.output = None
+        law = None
         if d.state in RUNNING:
             key = (d.mode, self.supervisor.corners.mask)
             if key != self._law_key:            # a rung change or a corner lost: crossfade from the last command
@@ -222,8 +259,8 @@ class ControlStep:
                 law_dt = self.period if self._law_t is None else min(max(t - self._law_t, 0.0), 5.0 * self.period)
                 self._law_t = t
                 law_in = LawInputs(self._rung_inputs(d.mode, m, finite), accel, self._saturated)
-                self.output = self.laws[d.mode].update(law_in, law_dt)
-                new = self.output.total
+                law = self.laws[d.mode].update(law_in, law_dt)
+                new = law.total
                 if lost:
                     new = self._reallocate(new, m, lost, measured)
             w = self._fade
@@ -234,10 +271,17 @@ class ControlStep:
         self.torque, self._torque_valid, self._saturated = gate(self._proposed, d.scale, self.limits.torque,
                                                                 self.torque, self._slew())
         self.supervisor.corners.note_command(self.torque)
-        self.decision, self.health, self.t = d, health, t
+        self.decision, self.output, self.health, self.t = d, law, health, t
         self.cycles += 1
-        self._latched |= int(d.faults)
-        return StepOutput(self.torque, d, self._status_due(t, d), self._telemetry(t, m, d) if self.telemetry else ())
+        return StepOutput(self.torque, d, law)
+
+    def _note_overruns(self, t: float, skipped: int) -> None:
+        """The loop missed ``skipped`` periods before ``t``: counted; more than
+        ``safety.overrun_limit_per_s`` of them within 1 s make the state DEGRADED
+        (the torque stays: only a late command, seen through ``dt``, drops it)."""
+        self.overruns += skipped
+        for _ in range(min(skipped, 1000)):
+            self._overrun_times.append(t)
 
     def _slew(self) -> float:
         """The gate's step per frame [N m]: the running rung's rate limit times the
@@ -270,78 +314,3 @@ class ControlStep:
         msgs = health.messages
         return all(math.isfinite(getattr(m, s.field)) for s in self.contract.inputs
                    if s.message in msgs and msgs[s.message].valid)
-
-    def _mode_request(self, t: float) -> None:
-        req = self._req
-        seen = (req.accepted, req.range_errors)
-        if seen == self._req_seen:
-            return
-        if req.range_errors != self._req_seen[1]:
-            self.supervisor.request_mode("<out of range>", t, "CAN Controller_Mode_Request")
-        if req.accepted != self._req_seen[0]:
-            v = int(req.values["RequestedMode"])
-            self.supervisor.request_mode(self._mode_names.get(v, f"value {v}"), t, "CAN Controller_Mode_Request")
-        self._req_seen = seen
-
-    def _values(self, name: str):
-        """Last valid values; a never-received optional message reads as zeros (the
-        supervisor tracks its health separately), a required one as missing."""
-        v = self.rx.values(name)
-        if v is None and name in self._optional:
-            return self._zeros[name]
-        return v
-
-    def _status_due(self, t: float, d: Decision) -> dict | None:
-        """Controller_Status on its own grid (t0 + k * period): the values when one
-        is due, with every fault bit seen since the last one."""
-        if self._next_status is None:
-            self._next_status = t
-        if t < self._next_status - GRID_EPS:
-            return None
-        p = self._status_period
-        self._next_status += p * (math.floor((t - self._next_status + GRID_EPS) / p) + 1)
-        faults, self._latched = self._latched, 0
-        mode = d.mode if d.scale > 0 or d.mode == "OFF" else self.supervisor.requested
-        return {"Mode": self.contract.mode_values[mode], "State": int(d.state), "Faults": faults,
-                "Overruns": min(self.overruns, 65535), "LostCorners": self.supervisor.corners.mask}
-
-    # --- telemetry ----------------------------------------------------------------
-    def _telemetry(self, t: float, m, d: Decision) -> tuple:
-        out = []
-        for e in d.events:
-            out.append(("events", {"t_ns": to_ns(e.t), "level": e.level, "message": e.message,
-                                   "name": "palsctl"}))
-        key = (d.state, d.mode, d.faults)
-        if key != self._last_status_key or t >= self._next_status_tel:      # on change and at 1 Hz
-            self._last_status_key = key
-            self._next_status_tel = t + 1.0
-            out.append(("status", self.status()))
-        if t + GRID_EPS < self._next_tel:
-            return tuple(out)
-        p = self._tel_period          # on a grid of the period: t + period drifted (788 of 889 samples at 100 Hz in an 8.88 s bench run)
-        self._next_tel += p * (math.floor((t - self._next_tel + GRID_EPS) / p) + 1)
-        t_ns = to_ns(t)
-        o = self.output
-        out.append(("telemetry/estimate", {
-            "t_ns": t_ns, "ax_meas": m.accel_x, "ay_meas": m.accel_y,
-            "ax_est": o.ax if o else math.nan, "ay_est": o.ay if o else math.nan,
-            "roll": m.roll, "pitch": m.pitch, "roll_rate": m.roll_rate, "pitch_rate": m.pitch_rate,
-            "yaw_rate": m.yaw_rate, "speed": m.vehicle_speed}))
-        out.append(("telemetry/torque", {
-            "t_ns": t_ns, "ff": list(o.ff) if o else [0.0] * 4, "pid": list(o.pid) if o else [0.0] * 4,
-            "arb": list(o.arb) if o else [0.0] * 4,
-            "commanded": list(self.torque),
-            "measured": [m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr]}))
-        h = self.health      # the I/O side adds its own figures (compute time, wake latency, bus counters)
-        out.append(("telemetry/loop", {
-            "t_ns": t_ns, "cycles": self.cycles, "overruns": self.overruns, "crc_errors": h.crc_errors,
-            "counter_errors": h.counter_errors, "range_errors": h.range_errors, "unknown_ids": h.unknown_ids}))
-        return tuple(out)
-
-    def status(self) -> dict:
-        """The daemon's status at the last cycle (the zenoh status key and queryable)."""
-        d = self.decision
-        return {"t_ns": to_ns(self.t), "state": d.state.name if d else "INIT",
-                "mode": d.mode if d else "OFF", "requested_mode": self.supervisor.requested,
-                "faults": fault_names(d.faults) if d else [], "scale": d.scale if d else 0.0,
-                "overruns": self.overruns, "cycles": self.cycles}
