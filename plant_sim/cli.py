@@ -83,7 +83,7 @@ def cmd_run(args) -> int:
     from .scenarios.manoeuvres import get_manoeuvre
     from .vehicle.params import load_vehicle
     from .study.plot import plot_run
-    from .study.runs import make_controller
+    from .controllers import make_controller
     from .sim import simulate
     from .study.summary import print_summary, summarize
 

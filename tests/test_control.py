@@ -220,7 +220,8 @@ def test_shipped_config_daemon_defaults_and_study_share_gains_and_limits():
     from pathlib import Path
 
     from palsctl.config import Config, load
-    from plant_sim.study.runs import make_controller, study_controller
+    from plant_sim.controllers import make_controller
+    from plant_sim.study.runs import study_controller
 
     shipped = load(Path(__file__).resolve().parents[1] / "systemd" / "palsctl.toml")
     assert shipped.gains == Config().gains and shipped.limits == Config().limits

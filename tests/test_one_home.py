@@ -119,7 +119,7 @@ def test_the_simulator_runs_at_the_configured_period(period_4ms):
     from palsctl.config import Config, LoopConfig
     from plant_sim.scenarios.manoeuvres import StepSteer
     from plant_sim.sim import simulate
-    from plant_sim.study.runs import make_controller
+    from plant_sim.controllers import make_controller
     from plant_sim.vehicle.params import load_vehicle
 
     short = StepSteer(t_start=0.1, hold=0.1)

@@ -205,7 +205,7 @@ def test_the_fishhook_beyond_the_drive_stays_within_the_rating_under_control(pal
     forward-Euler currents), beyond it the short circuit's own torque."""
     from plant_sim.scenarios.manoeuvres import get_manoeuvre
     from plant_sim.sim import simulate
-    from plant_sim.study.runs import make_controller
+    from plant_sim.controllers import make_controller
     from plant_sim.study.summary import actuator_use
 
     r = simulate(pals, get_manoeuvre("fishhook", mes_mph=55), controller=make_controller("FF_PID"))

@@ -203,7 +203,7 @@ def run_bench(manoeuvre: str = "fishhook", mes_mph: float = 55.0, mode: str = "F
     daemon listens (default: a free loopback port), e.g. for a Foxglove bridge;
     ``live``: watch it while it runs (``Live``: in-process on the virtual bus,
     so the bridge and zenoh are on this host's loopback)."""
-    from ..study.runs import make_controller
+    from ..controllers import make_controller
     if live is not None:
         transport = "virtual"
     transport = transport or choose_transport()

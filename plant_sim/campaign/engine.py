@@ -58,7 +58,7 @@ def warm_up() -> None:
 
     from ..scenarios.manoeuvres import StepSteer
     from ..sim import simulate
-    from ..study.runs import make_controller
+    from ..controllers import make_controller
     from ..vehicle.params import load_vehicle
 
     simulate(load_vehicle("pals"), StepSteer(t_start=0.05, hold=0.05),

@@ -17,7 +17,7 @@ With ``stratify`` every cell (a value of that parameter) has its own point set
 permutation interleaves the cells along the sample numbers. The sensor-noise
 seed is ``SeedSequence(seed, spawn_key=(i, crc32("sensor-seed")))``. The
 controller comes from the study's factory
-(``plant_sim.study.runs.make_controller``): the daemon's ControlStep
+(``plant_sim.controllers.make_controller``): the daemon's ControlStep
 (``palsctl.runtime.batch.BatchController``) with the palsctl configuration the
 campaign names, wrapped in ``LadderLog`` for the degradation ladder's columns.
 """
@@ -291,7 +291,7 @@ def simulate_run(campaign: Campaign, index: int):
     """(RunInputs, vehicle, Result or the DivergenceError that ended the run,
     LadderLog or None for the passive car)."""
     from ..sim import simulate
-    from ..study.runs import make_controller
+    from ..controllers import make_controller
     from ..vehicle.params import load_vehicle
 
     inputs = inputs_for(campaign, index)

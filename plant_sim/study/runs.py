@@ -25,6 +25,7 @@ from . import actuator_audit, faults, loop, metrics
 from ..errors import DivergenceError, InputError
 from ..scenarios.manoeuvres import (AccelerationBraking, BrakeInTurn, SlowRampSteer, StepSteer, Sinusoid,
                                     calibrate_delta_ini, make_fishhook, make_j_turn, reversal_time)
+from ..controllers import make_controller
 from ..sim import simulate
 from ..vehicle.events import Outcome, classify_result, indeterminate
 from ..vehicle.params import load_vehicle
@@ -107,18 +108,6 @@ def study_controller(mode, config=None, gains=None, limit: float | None = None):
         config = config or Config()
         config = dataclasses.replace(config, limits=dataclasses.replace(config.limits, torque_nm=(limit,) * 4))
     return make_controller(mode, config, gains)
-
-
-def make_controller(mode, config=None, gains=None):
-    """The shipped daemon's control step in ``mode`` (None: passive) without a
-    bus. ``config``, a ``palsctl.config.Config``, gives the limits, gains,
-    acceleration source, calibration and period the daemon would run with
-    (campaigns); None: the shipped defaults (systemd/palsctl.toml). ``gains``, a
-    gain set, replaces the configuration's."""
-    if mode is None:
-        return None
-    from palsctl.runtime.batch import BatchController
-    return BatchController(config, mode=mode, gains=gains)
 
 
 class _Bode:
