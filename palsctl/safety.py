@@ -125,8 +125,8 @@ SILENT_FRAMES = 10        # Actuator_Status frames (100 ms) with a corner's valu
 MEAS_FULL_SCALE = _C.ranges["Actuator_Status"][f"MeasTorque{CORNERS[0]}"][1]   # [N m] a reading pinned here is
                           # saturated, not frozen (the plant's overshoot beyond its peak reads 300 N m)
 MIN_CORNERS = 2           # fewer healthy corners than this: FAULT (one corner alone mostly heaves the body)
-DEGRADE_FAULTS = (Fault.ACTUATOR_HEALTH_STALE | Fault.OVERRUN | Fault.CAN_ERROR_PASSIVE
-                  | Fault.FOREIGN_SENDER)     # the mode is kept
+DEGRADE_FAULTS = int(Fault.ACTUATOR_HEALTH_STALE | Fault.OVERRUN | Fault.CAN_ERROR_PASSIVE
+                     | Fault.FOREIGN_SENDER)     # the mode is kept (a plain int: IntFlag arithmetic is slow)
 FOREIGN_HOLD = 1.0                       # [s] FOREIGN_SENDER stays this long after the last foreign frame
 MODES = _C.modes
 REQUESTABLE = _C.requestable_modes       # the ladder's own rungs (VIRTUAL_ARB) are not requested, entered
@@ -134,7 +134,7 @@ REQUESTABLE = _C.requestable_modes       # the ladder's own rungs (VIRTUAL_ARB) 
 NEEDS = {m.name: m.needs for m in MODE_TABLE.values()}      # what each rung needs (control.modes)
 LADDER = {m.name: m.ladder for m in MODE_TABLE.values() if m.ladder}
 LATE = "LATE_COMMAND"                    # the loop-timing trip cause (and its fault's name)
-_WATCHED_BITS = tuple((message, Fault[name]) for message, name in WATCHED.items())
+_WATCHED_BITS = tuple((message, int(Fault[name])) for message, name in WATCHED.items())
 
 
 def fault_names(faults: int) -> list[str]:
