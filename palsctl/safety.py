@@ -422,8 +422,8 @@ class Supervisor:
         """The ladder: the best rung of the requested mode's whose needs are met
         (and not latched out); up only after ``recovery_cycles`` of health."""
         chain = LADDER[self.requested]
-        if not self.calibrated:
-            chain = tuple(r for r in chain if r != "VIRTUAL_ARB")
+        if not self.calibrated:               # the rungs that need a calibration's facts (the virtual bar)
+            chain = tuple(r for r in chain if not MODE_TABLE[r].calibration)
         if LATE in self.latched:              # late commands no longer drop it: the chain is what copes
             chain = tuple(r for r in chain if r in TIMING_SAFE_RUNGS or r == "OFF")
             lost.discard(LATE)
