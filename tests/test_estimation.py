@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 from palsctl.config import parse
-from palsctl.control.controller import Controller, TorqueLimits
+from palsctl.control.controller import Controller, LawInputs, TorqueLimits
+from palsctl.control.gate import GatedLaw
 from palsctl.control.feedforward import default_calibration_path, load_calibration
 from palsctl.control.inputs import kinematic_accelerations
 from palsctl.estimation.kalman import AccelerationKF, from_calibration
-from palsctl.safety import State, Supervisor
+from palsctl.safety import Fault, State
 from helpers import measurements
 from kalman_oracle import on_filterpy
 
@@ -42,7 +43,7 @@ def step_steer():
     from plant_sim.vehicle.params import load_vehicle
     from plant_sim.sim import MeasurementLog, simulate
 
-    rec = MeasurementLog(Controller("FF_PID", CAL, TorqueLimits((273.0,) * 4)))
+    rec = MeasurementLog(GatedLaw(Controller("FF_PID", CAL), TorqueLimits((273.0,) * 4)))
     r = simulate(load_vehicle("pals"), StepSteer(hold=1.5), controller=rec, seed=2)
     return r, rec.samples
 
@@ -75,7 +76,7 @@ def replays(step_steer):
 
     runs = {"step steer": step_steer[1]}
     for name, man in (("fishhook 50 mph", make_fishhook(50)), ("acceleration-braking", AccelerationBraking())):
-        rec = MeasurementLog(Controller("FF_PID", CAL, TorqueLimits((273.0,) * 4)))
+        rec = MeasurementLog(GatedLaw(Controller("FF_PID", CAL), TorqueLimits((273.0,) * 4)))
         simulate(load_vehicle("pals"), man, controller=rec, seed=3)
         runs[name] = rec.samples
     return runs
@@ -131,20 +132,20 @@ def test_divergence_resets_reports_unhealthy_and_settles_again():
 
 
 def test_a_nan_estimate_adds_no_feedforward():
-    c = Controller("FF_PID", CAL, TorqueLimits((273.0,) * 4, rate=1e9))
-    out = c.update(measurements(vehicle_speed=25.0), 0.0, accel=(math.nan, math.nan))
+    c = Controller("FF_PID", CAL)
+    out = c.update(LawInputs(measurements(vehicle_speed=25.0), (math.nan, math.nan)), 0.002)
     assert out.ff == (0.0,) * 4 and all(math.isfinite(x) for x in out.total)
 
 
 def test_an_unhealthy_estimator_degrades_feedforward_to_pid():
-    from test_supervisor import health
-    sup = Supervisor(requested="FF_PID", recovery_cycles=2)
+    from test_supervisor import health, supervisor
+    sup = supervisor("FF_PID", recovery_cycles=2)
     ok = health()
     for k in range(3):
         d = sup.step(k * 0.002, 0.002, ok, True)
     assert d.state == State.ACTIVE and d.mode == "FF_PID"
     d = sup.step(0.008, 0.002, ok, True, estimator_ok=False)
-    assert d.state == State.DEGRADED and d.mode == "PID" and "ESTIMATOR" in d.faults
+    assert d.state == State.DEGRADED and d.mode == "PID" and Fault.ESTIMATOR in d.faults
     assert any("ESTIMATOR" in e.message for e in d.events)
     d = sup.step(0.010, 0.002, ok, True)          # up a rung only after recovery_cycles of health
     assert d.state == State.DEGRADED and d.mode == "PID"
@@ -165,7 +166,7 @@ def test_kalman_source_runs_in_the_node_every_cycle():
     try:
         node = make_node(cfg, a, NullSink(), CAL)
         kf = node.step.estimator
-        assert isinstance(kf, AccelerationKF) and node.step.controllers["FF_PID"].estimator is kf
+        assert isinstance(kf, AccelerationKF) and node.step.laws["FF_PID"].estimator is kf
         calls = []
         update = kf.update
         kf.update = lambda m, t: calls.append(t) or update(m, t)
@@ -173,12 +174,13 @@ def test_kalman_source_runs_in_the_node_every_cycle():
         m = measurements(steering_wheel_angle=math.radians(25.0), vehicle_speed=27.0, accel_y=4.0,
                          yaw_rate=4.0 / 27.0)
         for k in range(300):
+            requests = ()
             if k == 200:
                 ay_ff = node.step.output.ay
-                node.step.request_mode("PID", k * 0.002, "test")     # the filter keeps running under PID
+                requests = (("PID", "test"),)                        # the filter keeps running under PID
             plant.send(m)
             node.drain(k * 0.002)
-            node.cycle(k * 0.002, 0.002)
+            node.cycle(k * 0.002, 0.002, requests=requests)
     finally:
         a.shutdown()
         b.shutdown()

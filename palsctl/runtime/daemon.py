@@ -138,7 +138,7 @@ class Daemon:
                 if failure is not None:
                     log.error("%s", cause, exc_info=failure)
                 node = self.node
-                decoded = {n: st.accepted for n, st in node.step.rx.states.items()}
+                decoded = {n: st.accepted for n, st in node.reader.rx.states.items()}
                 log.info("stopped (%s) after %d cycles, %d overruns, telemetry offered %d, dropped %d, "
                          "published %d; bus %s; decoded %s", cause, node.cycles, node.overruns, self.sink.offered,
                          self.sink.dropped, self.telemetry.published if self.telemetry is not None else 0,
@@ -163,6 +163,7 @@ class Daemon:
         deadline = time.monotonic() + period
         last_ping = last_status = time.monotonic()
         t_prev = None
+        skipped = 0
         while not self.stop_event.is_set():
             if cfg.clock == "timer":
                 now = time.monotonic()
@@ -173,7 +174,6 @@ class Daemon:
                 node.wake_latency_ns = int(late * 1e9)
                 if late >= period:
                     skipped = int(late // period)
-                    node.step.note_overrun(now, skipped)
                     deadline += skipped * period
                 node.drain(now)
             else:
@@ -186,10 +186,12 @@ class Daemon:
                     return f"no trigger frame for {self.idle_exit:.1f} s"
             dt = period if t_prev is None else now - t_prev
             t_prev = self._t = now
-            if self.telemetry is not None:
-                while self.telemetry.mode_requests:
-                    node.step.request_mode(self.telemetry.mode_requests.popleft(), now, "zenoh")
-            node.cycle(now, dt)
+            requests = ()
+            if self.telemetry is not None and self.telemetry.mode_requests:
+                queue = self.telemetry.mode_requests
+                requests = tuple((queue.popleft(), "zenoh") for _ in range(len(queue)))
+            node.cycle(now, dt, skipped, requests)
+            skipped = 0
             if self.controller_hook is not None:
                 self.controller_hook(self, now)
             last_ping = self._ping(last_ping, wd_every)
@@ -259,7 +261,7 @@ class Daemon:
         start = node.torque
         d = node.decision
         state = State.FAULT if d is not None and d.state == State.FAULT else State.STOPPING
-        faults = c.fault_mask(d.faults) if d is not None else 0
+        faults = int(d.faults) if d is not None else 0
         status = {"Mode": c.mode_values["OFF"], "State": int(state), "Faults": faults,
                   "Overruns": min(node.overruns, 65535), "LostCorners": node.supervisor.corners.mask}
         status_every = max(1, round(c.codec.spec("Controller_Status").period / period))
