@@ -26,7 +26,10 @@ def _run(i):
             "rolled_over": False, "rollover_time": None, "reversal_time": 1.5,
             "events": [(e.kind, e.side, e.start, e.end) for e in events],
             "outcome": classify(T, VX, vy, events, False, None),
-            "windows": {k: (1.0, 8.0 if k == "cruise" else 7.5) for k in WINDOWS}}
+            "windows": {k: (1.0, 8.0 if k == "cruise" else 7.5) for k in WINDOWS},
+            # what a fault-table run carries besides (plant_sim.study.faults.run_case): no corner lost
+            "lost_at": None, "lost": {}, "unmet": None, "lost_torque": {}, "limit": 273.0, "off_at": None,
+            "derated": {}}
 
 
 @pytest.fixture

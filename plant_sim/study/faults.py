@@ -333,6 +333,10 @@ def _why(f, what: str, d: float, r: dict, o: dict | None, ev: dict | None, passi
                       + "; the peak comes later, with the car off its heading.")
     corner = CORNERS.index(what.split("/")[0])
     if o is not None and _row(o)["roll_peak"] <= p_peak:
+        if r.get("lost_at") is None:
+            return out + ("the detection: the corner was never taken out (its measured torque never lay beyond "
+                          "the corner health's bound long enough); known at the onset (oracle) the same fault "
+                          f"gives {_row(o)['roll_peak']:.2f} deg, below the passive car's.")
         off = (f"its measured torque first lay beyond the bound at {r['off_at']:.2f} s (before that it gave "
                "what it was commanded: no measurement tells it from a healthy one), "
                if r.get("off_at") is not None and r["off_at"] <= r["lost_at"] else "")
