@@ -225,9 +225,8 @@ def test_bench_log_replays_into_a_daemon_with_can_player(virtual_bench, monkeypa
         th.join(timeout=120)
         reader.read()
         watch.shutdown()
-    assert "wall_s" in done, "can.player finished"
-    # a gross bound (the bug it guards against waited for the log's absolute stamps: decades)
-    assert done["wall_s"] < 10 * frames[-1][0] + 120, "in the log's own time, not waiting for decades"
+    # finished within the bounded join: the bug this guards against waited for the log's absolute stamps (decades)
+    assert "wall_s" in done, "can.player finished within the 120 s join, in the log's own time"
     assert rc == 0 and 0 < daemon.node.cycles <= triggers and "no trigger frame" in daemon.exit_cause
     assert any("-> ACTIVE" in e.message for e in daemon.node.events)
     assert max(max(abs(v[s]) for s in CODEC.spec("Rocker_Torque_Cmd").signals)
