@@ -67,3 +67,28 @@ def test_the_first_trigger_frame_is_t_zero():
         th.join(timeout=10)
         bus.shutdown()
     assert seen[:3] == [0.0, 0.002, 0.004], seen
+
+
+def test_trigger_frames_found_waiting_are_periods_behind_counted_as_overruns():
+    """Five sensor sets queued before the daemon reads (a stall, or a replay
+    faster than the loop): the first trigger frame starts the clock, the four
+    behind it move it on a period each and count as four skipped periods, so
+    the one cycle run is at the newest set's time, 4 periods, with 4 overruns
+    (before: t = 0 and none counted)."""
+    import can
+    from helpers import ScriptedPlant, measurements
+    cfg = parse({"telemetry": {"enabled": False}, "bus": {"channel": "frame-behind"},
+                 "loop": {"freeze_gc": False, "clock": "frame", "trigger_timeout_s": 2.0}})
+    seen = []
+    d = Daemon(cfg, controller_hook=lambda dd, now: (seen.append(now), dd.request_stop()))
+    bus = can.Bus(interface="virtual", channel="frame-behind")
+    plant = ScriptedPlant(bus)
+    try:
+        for _ in range(5):
+            plant.send(measurements())
+        d.run(max_cycles=1)
+    finally:
+        bus.shutdown()
+    period = cfg.loop.period
+    assert d.node.cycles == 1 and abs(seen[0] - 4 * period) < 1e-12, seen
+    assert d.node.status()["overruns"] == 4, d.node.status()

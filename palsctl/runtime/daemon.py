@@ -36,7 +36,7 @@ import signal
 import threading
 import time
 
-from ..bus.port import BusPort
+from ..bus.port import MAX_DRAIN, BusPort
 from ..bus.transport import make_bus
 from ..config import Config
 from ..contract import contract as default_contract
@@ -72,6 +72,7 @@ class Daemon:
         self._t = 0.0                              # the loop's clock [s] at the last cycle
         self._frame_t = 0.0
         self._last_trigger_wall = None
+        self.frames_behind = 0                     # frame clock: trigger frames found waiting, not yet counted
         self.notifier = notifier if notifier is not None else Notifier()
         self._own_bus = bus is None
         self.bus = bus
@@ -181,6 +182,7 @@ class Daemon:
                 if now is None:
                     last_ping = self._ping(last_ping, wd_every)
                     continue
+                skipped, self.frames_behind = self.frames_behind, 0
                 if (self.idle_exit is not None and self._last_trigger_wall is not None
                         and time.monotonic() - self._last_trigger_wall > self.idle_exit):
                     return f"no trigger frame for {self.idle_exit:.1f} s"
@@ -243,9 +245,27 @@ class Daemon:
             if msg.arbitration_id == self.trigger_id:
                 self._frame_t = stamp
                 self._last_trigger_wall = time.monotonic()
-                self.node.drain(self._frame_t)
+                self._drain_behind(period)
                 return self._frame_t
         return None
+
+    def _drain_behind(self, period: float) -> None:
+        """Frame clock: feed the frames already waiting after the trigger frame.
+        A further trigger frame among them is a period the loop fell behind by
+        (a stall, a replay faster than the loop): the clock moves on one period
+        for each, so it stays the sensors' time, and each counts as a skipped
+        period (``frames_behind``: overruns, as the timer clock counts its late
+        wakes); the newest values win. Before, they were read in one go
+        without a cycle each and without a count."""
+        rx = self.node.rx
+        for _ in range(MAX_DRAIN):
+            msg = self.port.recv(0.0, self._frame_t)
+            if msg is None:
+                return
+            if msg.arbitration_id == self.trigger_id:
+                self._frame_t += period
+                self.frames_behind += 1
+            rx.on_frame(msg.arbitration_id, msg.data, self._frame_t)
 
     # --- the one shutdown path ----------------------------------------------------------
     def _ramp_out(self, cause: str, failed: bool) -> None:
