@@ -256,11 +256,18 @@ def cmd_foxglove(args) -> int:
     return 0
 
 
-def cmd_echo(args) -> int:
-    from .telemetry.tools import echo, key_expr
+def _key_session(args):
+    """(session, key expression) for the ``echo``/``hz`` tools' KEY and --vid."""
+    from .telemetry.tools import key_expr
 
-    cfg, eps, session = _client(args)
-    expr = key_expr(args.key, args.vid or cfg.vehicle_id)
+    cfg, _, session = _client(args)
+    return session, key_expr(args.key, args.vid or cfg.vehicle_id)
+
+
+def cmd_echo(args) -> int:
+    from .telemetry.tools import echo
+
+    session, expr = _key_session(args)
     with session:
         n = echo(session, expr, count=args.count, seconds=args.seconds)
     if n == 0 and args.seconds is not None:
@@ -270,10 +277,9 @@ def cmd_echo(args) -> int:
 
 
 def cmd_hz(args) -> int:
-    from .telemetry.tools import hz, key_expr
+    from .telemetry.tools import hz
 
-    cfg, eps, session = _client(args)
-    expr = key_expr(args.key, args.vid or cfg.vehicle_id)
+    session, expr = _key_session(args)
     with session:
         seen = hz(session, expr, seconds=args.seconds, every=args.every)
     return 0 if seen or args.seconds is None else 1

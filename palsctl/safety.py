@@ -202,6 +202,7 @@ class CornerMonitor:
     rearm_losses: int = 3                # a corner's report losses within rearm_window keeping it lost (the
     rearm_window: float = 10.0           # [s] supervisor's latch_trips / latch_window_s, set by the Supervisor)
     kept: set = field(default_factory=set)               # corners lost for good: no return without a mode request
+    silent: set = field(default_factory=set)             # lost corners that stopped answering: torque unknown
     _by_report: dict = field(default_factory=dict)       # corner -> time [s] its report went clear (None: not yet)
     _losses: dict = field(default_factory=dict)          # corner -> times [s] it was lost by its report
 
@@ -223,12 +224,24 @@ class CornerMonitor:
         self.lost = {}
         self.derated = {}
         self.kept = set()
+        self.silent = set()
         self._by_report = {}
         self._losses = {}
         self._since = [None] * 4
         self._excess = [0.0] * 4
         self._short = [0.0] * 4
         self._frozen = [0] * 4
+
+    def lost_torques(self, measured) -> list:
+        """What the lost corners give whatever we command [N m] x4 (zero elsewhere):
+        their measured torque (a stuck one's frozen torque, a short circuit's
+        braking), zero for a silent one (unknown) or without a valid measurement."""
+        have = [0.0] * 4
+        if measured is not None:
+            for i in self.lost:
+                if i not in self.silent and math.isfinite(measured[i]):
+                    have[i] = measured[i]
+        return have
 
     def limits(self, limits) -> tuple:
         """The per-corner torque limits [N m] with each derated corner's at what it still gives."""
@@ -257,6 +270,7 @@ class CornerMonitor:
             if min(self._frozen) < SILENT_FRAMES:
                 for i in range(4):
                     if self._frozen[i] >= SILENT_FRAMES and i not in self.lost:
+                        self.silent.add(i)
                         events.append(self._lose(t, i, f"stopped answering: measured torque frozen at "
                                                        f"{measured[i]:.1f} N m for {self._frozen[i]} frames"))
         frame, self._last_t = (t - self._last_t if self._last_t is not None else 0.0), t
@@ -334,6 +348,7 @@ class CornerMonitor:
             return []
         del self._by_report[i]
         self.lost.pop(i, None)
+        self.silent.discard(i)
         self._since[i], self._excess[i], self._frozen[i] = None, 0.0, 0
         return [Event(t, "info", f"corner {CORNERS[i]} back: its report clear for {1000 * (t - since):.0f} ms "
                                  "(the drive restarted); the four-corner law again", "corner")]

@@ -1,5 +1,9 @@
 """Test helpers: a scripted sensor peer for the controller node, and a bus reader."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 from palsctl.bus.e2e import e2e_crc
 from palsctl.bus.port import BusPort
 from palsctl.contract import contract
@@ -9,6 +13,14 @@ CONTRACT = contract()
 CODEC = CONTRACT.codec
 FAST = ("IMU_Accel", "IMU_Rate", "IMU_Attitude", "Ride_Height")
 SLOW = ("Steering", "Driver_Pedals", "Actuator_Status")
+
+
+PALSCTL = str(Path(sys.executable).with_name("palsctl"))     # the installed console script
+
+
+def palsctl(*args, timeout=60):
+    """``palsctl ARGS`` in its own process: the CompletedProcess (text)."""
+    return subprocess.run([PALSCTL, *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
 def measurements(**kw) -> ControllerInputs:

@@ -3,19 +3,12 @@
 
 import json
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-from helpers import CODEC, DaemonProcess, daemon_config
+from helpers import CODEC, PALSCTL, daemon_config, DaemonProcess, palsctl
 from palsctl.telemetry.zenoh_io import free_loopback_port
 
-PALSCTL = str(Path(sys.executable).with_name("palsctl"))
-
-
-def palsctl(*args, timeout=60):
-    return subprocess.run([PALSCTL, *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture(scope="module")

@@ -7,16 +7,13 @@ answers with the daemon's decision."""
 import json
 import socket
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
-from helpers import DaemonProcess, daemon_config, one_line
+from helpers import PALSCTL, daemon_config, DaemonProcess, one_line
 from palsctl.telemetry.zenoh_io import free_loopback_port
 
-PALSCTL = str(Path(sys.executable).with_name("palsctl"))
 
 
 def palsctl(*args, timeout=60):

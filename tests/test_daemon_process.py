@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from helpers import PALSCTL
 from palsctl.bus.netns import netns_available, run_in_netns
 from palsctl.contract import contract
 from palsctl.config import parse
@@ -19,7 +20,6 @@ from palsctl.safety import fault_names
 from palsctl.runtime.daemon import Daemon
 from palsctl.telemetry.zenoh_io import free_loopback_port
 
-PALSCTL = str(Path(sys.executable).with_name("palsctl"))
 CONTRACT = contract()
 HERE = Path(__file__).resolve().parent
 

@@ -6,17 +6,15 @@ import asyncio
 import json
 import struct
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from helpers import DaemonProcess, daemon_config
+from helpers import PALSCTL, daemon_config, DaemonProcess
 from palsctl.telemetry.schemas import SCHEMAS
 from palsctl.telemetry.zenoh_io import free_loopback_port
 
-PALSCTL = str(Path(sys.executable).with_name("palsctl"))
 SUBPROTOCOL = "foxglove.sdk.v1"
 MESSAGE_DATA = 0x01       # server -> client binary opcode: u32 subscription id, u64 log time, payload
 

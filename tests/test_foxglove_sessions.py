@@ -8,17 +8,14 @@ import asyncio
 import json
 import struct
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
-from helpers import DaemonProcess, daemon_config
+from helpers import PALSCTL, daemon_config, DaemonProcess
 from palsctl.telemetry.foxglove_bridge import DAEMON_KEYS
 from palsctl.telemetry.zenoh_io import connect, free_loopback_port, put_json
 
-PALSCTL = str(Path(sys.executable).with_name("palsctl"))
 SUBPROTOCOL = "foxglove.sdk.v1"
 MESSAGE_DATA = 0x01
 SESSIONS = 20

@@ -12,14 +12,13 @@ from pathlib import Path
 
 import pytest
 
-from helpers import ScriptedPlant, measurements
+from helpers import PALSCTL, measurements, ScriptedPlant
 
 from palsctl.config import parse
 from palsctl.runtime.daemon import Daemon
 from palsctl.runtime.journal import EVENT_LEVELS, JournalFormatter, stderr_is_journal, syslog_priority
 from palsctl.telemetry.schemas import LOG_LEVELS, SCHEMAS
 
-PALSCTL = str(Path(sys.executable).with_name("palsctl"))
 
 
 def journal_stream(path: Path) -> str:

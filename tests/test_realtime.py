@@ -4,17 +4,15 @@ import logging
 import os
 import shutil
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
+from helpers import PALSCTL
 from palsctl import cli
 from palsctl.config import parse
 from palsctl.errors import ConfigError, RealtimeError
 from palsctl.runtime import realtime
 
-PALSCTL = str(Path(sys.executable).with_name("palsctl"))
 
 
 def deny_sched_fifo(monkeypatch):

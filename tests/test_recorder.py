@@ -6,7 +6,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -14,16 +13,11 @@ import jsonschema
 import pytest
 from mcap.reader import make_reader
 
-from helpers import DaemonProcess, Lines, daemon_config, wait_until
+from helpers import PALSCTL, daemon_config, DaemonProcess, Lines, palsctl, wait_until
 from palsctl.telemetry import recorder
 from palsctl.telemetry.zenoh_io import free_loopback_port
 
 pytestmark = pytest.mark.xdist_group("recorder")      # one worker builds the module's recording
-PALSCTL = str(Path(sys.executable).with_name("palsctl"))
-
-
-def palsctl(*args, timeout=60):
-    return subprocess.run([PALSCTL, *map(str, args)], capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture(scope="module")

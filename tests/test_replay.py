@@ -5,12 +5,12 @@ process; the daemon's stop line counts the frames it decoded per message."""
 
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import can
 import pytest
 
+from helpers import PALSCTL
 from palsctl.bus.codec import BusCodec
 from palsctl.bus.netns import netns_available
 from palsctl.bus.replay import read_log
@@ -18,7 +18,6 @@ from palsctl.bus.transport import vcan_available
 from plant_sim.bench.node import PlantNode
 from plant_sim.scenarios.manoeuvres import StepSteer
 
-PALSCTL = str(Path(sys.executable).with_name("palsctl"))
 STEPS = 250          # the node's progress callback comes every 250 steps: 0.5 s of bus at 2 ms
 
 

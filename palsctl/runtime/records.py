@@ -19,6 +19,12 @@ from ..telemetry.schemas import to_ns
 from .step import GRID_EPS, ControlStep, StepInputs, StepOutput
 
 
+def _next_on_grid(due: float, t: float, period: float) -> float:
+    """The first time of the grid ``due + k * period`` after ``t`` [s] (a record
+    due at ``due`` went out at ``t``; cycles skipped meanwhile skip grid points)."""
+    return due + period * (math.floor((t - due + GRID_EPS) / period) + 1)
+
+
 class StepRecords:
     def __init__(self, config: Config, contract: Contract, step: ControlStep):
         self.contract = contract
@@ -39,8 +45,7 @@ class StepRecords:
             self._next_status = t
         if t < self._next_status - GRID_EPS:
             return None
-        p = self._status_period
-        self._next_status += p * (math.floor((t - self._next_status + GRID_EPS) / p) + 1)
+        self._next_status = _next_on_grid(self._next_status, t, self._status_period)
         faults, self._latched = self._latched, 0
         sup = self.step.supervisor
         mode = d.mode if d.scale > 0 or d.mode == "OFF" else sup.requested
@@ -61,8 +66,8 @@ class StepRecords:
             records.append(("status", self.status()))
         if t + GRID_EPS < self._next_tel:
             return tuple(records)
-        p = self._tel_period          # on a grid of the period: t + period drifted (788 of 889 samples at 100 Hz in an 8.88 s bench run)
-        self._next_tel += p * (math.floor((t - self._next_tel + GRID_EPS) / p) + 1)
+        # on a grid of the period: t + period drifted (788 of 889 samples at 100 Hz in an 8.88 s bench run)
+        self._next_tel = _next_on_grid(self._next_tel, t, self._tel_period)
         t_ns = to_ns(t)
         o = out.law
         records.append(("telemetry/estimate", {

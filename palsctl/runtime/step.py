@@ -295,11 +295,9 @@ class ControlStep:
         lost corner's command is zero and its torque the measured one (a silent
         corner's: unknown, zero)."""
         heights = tuple(h if math.isfinite(h) else 0.0 for h in (m.height_fl, m.height_fr, m.height_rl, m.height_rr))
-        have = [0.0] * 4
-        for i, reason in lost.items():
-            if measured is not None and math.isfinite(measured[i]) and not reason.startswith("stopped answering"):
-                have[i] = measured[i]
-        return allocate(self.facts, heights, law, set(lost), have, self.supervisor.corners.limits(self.limits.torque))
+        corners = self.supervisor.corners
+        return allocate(self.facts, heights, law, set(lost), corners.lost_torques(measured),
+                        corners.limits(self.limits.torque))
 
     def _rung_inputs(self, rung: str, m, finite: bool):
         """The inputs for ``rung``'s law: the PID reads attitude and rates only
