@@ -40,9 +40,11 @@ cfg.write_text('[bus]\ninterface = "udp_multicast"\nchannel = "239.74.163.2"\n[t
                + ('realtime = "required"\npriority = 50\nlock_memory = true\n' if fifo else ''))
 if fifo:                                           # the plant as the ECU's peers would run: above the burners
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(49))
-burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(int(sys.argv[4]))]
+burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"], preexec_fn=cyclictest.die_with_parent)
+           for _ in range(int(sys.argv[4]))]
 palsctl = str(Path(sys.executable).with_name("palsctl"))
-d = subprocess.Popen([palsctl, "run", "--config", str(cfg)], stderr=subprocess.PIPE, text=True)
+d = subprocess.Popen([palsctl, "run", "--config", str(cfg)], stderr=subprocess.PIPE, text=True,
+                     preexec_fn=cyclictest.die_with_parent)
 cyc = cyclictest.start(seconds, round(1e6 * default_period()))
 done = False
 sent, lat, late, states = [None], [], [0], []      # states: (monotonic time, supervisor state) per Controller_Status

@@ -3,12 +3,23 @@ time, so a loop's wake latency can be quoted as a ratio to the machine's own."""
 
 from __future__ import annotations
 
+import ctypes
 import re
 import shutil
 import signal
 import subprocess
 
 import numpy as np
+
+
+PR_SET_PDEATHSIG = 1      # linux/prctl.h
+
+
+def die_with_parent() -> None:
+    """``preexec_fn`` for a probe's children (cyclictest, CPU burners, a daemon):
+    killed when the process that started them dies, even by SIGKILL -- a probe
+    killed at its time limit must not leave burners spinning on the machine."""
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
 def start(seconds: float, period_us: int, priority: int | None = None) -> subprocess.Popen | None:
@@ -20,7 +31,8 @@ def start(seconds: float, period_us: int, priority: int | None = None) -> subpro
     args = ["cyclictest", "-q", "-m", "-i", str(period_us), "-l", str(loops), "-h", "20000"]
     if priority is not None:
         args += ["-p", str(priority)]
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=die_with_parent)
 
 
 def stop(proc: subprocess.Popen) -> str:
