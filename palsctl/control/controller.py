@@ -21,6 +21,10 @@ and ``inputs.accel`` overrides both.
 Non-finite or implausible inputs never reach the output: the controller's
 intent is zero for that cycle (the gate ramps down to it at the rate limit),
 its integrators freeze, and it reports ``valid = False``.
+
+The arithmetic is ``law_kernel.feedforward_pid`` over the law's preallocated
+arrays (compiled: no allocation, no Python objects); this class builds them
+once and the ``ControllerOutput`` each cycle.
 """
 
 from __future__ import annotations
@@ -31,9 +35,10 @@ from typing import NamedTuple, Protocol
 
 from ..contract import contract
 from ..estimation import SOURCES, make_estimator
+from . import law_kernel
 from .feedforward import Calibration, CalibrationError, actuator_ratings
 from .gains import DEFAULT, AttitudeGains
-from .inputs import all_finite
+from .inputs import FIELDS, all_finite
 from .modes import TABLE as MODE_TABLE
 from .pid import AttitudePID
 
@@ -99,6 +104,18 @@ class Law(Protocol):
 
 
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
+OFF_OUTPUT = ControllerOutput(ZERO4, ZERO4, ZERO4, 0.0, 0.0, True)
+INVALID_OUTPUT = ControllerOutput(ZERO4, ZERO4, ZERO4, math.nan, math.nan, False)
+# where the laws' kernels find what they read in the inputs tuple (law_kernel.BoundLaw)
+LAW_FIELDS = (FIELDS.index("pitch"), FIELDS.index("roll"), FIELDS.index("pitch_rate"), FIELDS.index("roll_rate"),
+              FIELDS.index("height_fl"), FIELDS.index("vehicle_speed"), len(FIELDS))
+if FIELDS[LAW_FIELDS[4]:LAW_FIELDS[4] + 4] != ("height_fl", "height_fr", "height_rl", "height_rr"):
+    raise ImportError(f"inputs: the ride heights must follow each other FL, FR, RL, RR, got {FIELDS}")
+
+
+def bind_law(p):
+    """A law's kernel binding over parameters ``p`` and fresh state and io arrays."""
+    return law_kernel.BoundLaw(p, law_kernel.state(), law_kernel.inputs_outputs(), LAW_FIELDS)
 
 
 class Controller:
@@ -120,7 +137,8 @@ class Controller:
         gains = DEFAULT if gains is None else gains
         if mode != "OFF" and mode not in gains:
             raise ValueError(f"gains: no gains for mode {mode} (given for {', '.join(gains) or 'none'})")
-        self.pid = AttitudePID(gains[mode] if mode != "OFF" else DEFAULT["PID"])   # OFF never runs it
+        p, x = law_kernel.params(), law_kernel.state()
+        self.pid = AttitudePID(gains[mode] if mode != "OFF" else DEFAULT["PID"], p, x)   # OFF never runs it
         if accel_source not in SOURCES:
             raise ValueError(f"accel_source: {accel_source!r} not one of {', '.join(SOURCES)}")
         if estimator is None and calibration is not None:
@@ -132,6 +150,9 @@ class Controller:
             self.model = calibration.steady_state
         else:
             self.model = None
+        if self.model is not None:
+            self.model.pack(p)
+        self._kernel = law_kernel.BoundLaw(p, x, law_kernel.inputs_outputs(), LAW_FIELDS)
         self.reset()
 
     def reset(self) -> None:
@@ -154,17 +175,14 @@ class Controller:
         m = inputs.m
         self._clock += dt
         if self.mode == "OFF":
-            return ControllerOutput(ZERO4, ZERO4, ZERO4, 0.0, 0.0, True)
-        if not all_finite(m):
-            return ControllerOutput(ZERO4, ZERO4, ZERO4, math.nan, math.nan, False)
-        pid = tuple(self.pid.update(m.pitch, m.roll, m.pitch_rate, m.roll_rate, dt, inputs.saturated))
+            return OFF_OUTPUT
         ax = ay = 0.0
-        ff = ZERO4
         if self.model is not None:
-            ax, ay = inputs.accel if inputs.accel is not None else self.estimator.update(m, self._clock)
-            if math.isfinite(ax) and math.isfinite(ay):       # an estimator that lost itself adds nothing
-                df = self.model.delta_fz(ax, ay, m.vehicle_speed)
-                facts = self.calibration.facts
-                s = (m.height_fl, m.height_fr, m.height_rl, m.height_rr)
-                ff = tuple(df[i] / facts.beta(s[i]) for i in range(4))
-        return ControllerOutput(tuple(ff[i] + pid[i] for i in range(4)), ff, pid, ax, ay, True)
+            accel = inputs.accel
+            if accel is None:           # its own estimator (the offline tools); not on inputs it cannot use
+                accel = self.estimator.update(m, self._clock) if all_finite(m) else (math.nan, math.nan)
+            ax, ay = accel
+        if not self._kernel.controller(m, ax, ay, dt, inputs.saturated):
+            return INVALID_OUTPUT
+        total, ff, pid = self._kernel.parts()
+        return ControllerOutput(total, ff, pid, ax, ay, True)

@@ -14,6 +14,11 @@ beta_i(z_H) = dF_tz / dT_RC at the measured suspension compression:
 Everything vehicle-specific comes from the calibration file that ``plant-sim fit``
 writes from the one vehicle parameter source; ``load_calibration`` refuses a file
 that is missing, of another format version, for another vehicle, or non-finite.
+
+The models' and beta's arithmetic is ``law_kernel``'s (``delta_fz``,
+``leverage``): the laws run it compiled; the models here pack their
+coefficients into a law's parameter array (``pack``) and evaluate it for the
+offline tools (``delta_fz``).
 """
 
 from __future__ import annotations
@@ -25,9 +30,12 @@ from functools import lru_cache
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
+
 from ..contract import contract
 from ..errors import PalsError
 from ..estimation.facts import EstimatorFacts
+from . import law_kernel
 from .input_model import DriverInputModel, InputModelFacts
 
 FORMAT = "pals-calibration"
@@ -65,11 +73,28 @@ class VehicleFacts:
 
     def beta(self, s: float) -> float:
         """Leverage [N per N m] at compression ``s`` [m]."""
-        return self.beta0 + self.beta1 * s + self.beta2 * s * s
+        return law_kernel.leverage(self.beta0, self.beta1, self.beta2, s)
 
 
-class SteadyStateModel:
-    """Eqs. (1)-(5)."""
+class _Model:
+    """A feedforward model's coefficients in a law's parameter array (``law_kernel``'s layout)."""
+
+    def pack(self, p) -> None:
+        """This model's coefficients and the vehicle's leverage and aero into ``p``."""
+        raise NotImplementedError
+
+    def _bind(self) -> None:
+        self._p, self._out = law_kernel.params(), np.zeros(4)
+        self.pack(self._p)
+
+    def delta_fz(self, ax: float, ay: float, speed: float) -> tuple[float, float, float, float]:
+        """The tyre-load increments [N] (FL, FR, RL, RR) at ``ax``, ``ay`` [m/s^2] and ``speed`` [m/s]."""
+        law_kernel.delta_fz(self._p, ax, ay, speed, self._out, 0)
+        return tuple(self._out.tolist())
+
+
+class SteadyStateModel(_Model):
+    """Eqs. (1)-(5). Signs: braking (ax < 0) loads the front, a left turn (ay > 0) the right."""
 
     def __init__(self, v: VehicleFacts):
         self.v = v
@@ -78,14 +103,11 @@ class SteadyStateModel:
         self.kx = moment / (2.0 * (v.a_front + v.b_rear))      # eq. (3) [N per m/s^2]
         self.ky_front = (1.0 - v.ocd_rear) * moment / v.track_front   # eq. (4)
         self.ky_rear = v.ocd_rear * moment / v.track_rear
+        self._bind()
 
-    def delta_fz(self, ax: float, ay: float, speed: float) -> tuple[float, float, float, float]:
-        v = self.v
-        dx = -self.kx * ax                   # braking loads the front
-        df, dr = self.ky_front * ay, self.ky_rear * ay   # a left turn loads the right
-        af = 0.5 * v.downforce_front * speed * speed     # eq. (5)
-        ar = 0.5 * v.downforce_rear * speed * speed
-        return (dx - df + af, dx + df + af, -dx - dr + ar, -dx + dr + ar)
+    def pack(self, p) -> None:
+        law_kernel.pack_facts(p, self.v)
+        law_kernel.pack_steady_state(p, self.kx, self.ky_front, self.ky_rear)
 
 
 @dataclass(frozen=True)
@@ -94,9 +116,12 @@ class CornerFit:
     ax: float                           # dF = k ax
 
 
-class FittedModel:
+class FittedModel(_Model):
     """The nonlinear-simulation fit (third order in ay, first order in ax, per
-    corner) plus the aero term of eq. (5)."""
+    corner) plus the aero term of eq. (5). The fit is made turning left
+    (ay >= 0); a right turn uses the mirror image (left and right corners
+    swapped). Beyond the fitted range the cubic continues along its end
+    tangent (a cubic extrapolated far would run away)."""
 
     def __init__(self, v: VehicleFacts, corners: tuple[CornerFit, CornerFit, CornerFit, CornerFit],
                  ay_range: tuple[float, float], ax_range: tuple[float, float]):
@@ -104,30 +129,11 @@ class FittedModel:
         self.corners = corners
         self.ay_range = ay_range
         self.ax_range = ax_range
+        self._bind()
 
-    def delta_fz(self, ax: float, ay: float, speed: float) -> tuple[float, float, float, float]:
-        """The fit is made turning left (ay >= 0); a right turn uses the mirror
-        image (left and right corners swapped). Beyond the fitted range the cubic
-        continues along its end tangent (a cubic extrapolated far would run away)."""
-        mirror = ay < 0.0
-        a = -ay if mirror else ay
-        hi = self.ay_range[1]
-        a_c = a if a < hi else hi
-        a_extra = a - a_c
-        v = self.v
-        af = 0.5 * v.downforce_front * speed * speed
-        ar = 0.5 * v.downforce_rear * speed * speed
-        lat = []
-        for c in self.corners:
-            c1, c2, c3 = c.ay
-            f = a_c * (c1 + a_c * (c2 + a_c * c3))
-            slope = c1 + 2 * c2 * a_c + 3 * c3 * a_c * a_c
-            lat.append(f + slope * a_extra)
-        if mirror:
-            lat = [lat[1], lat[0], lat[3], lat[2]]
-        c = self.corners
-        return (lat[0] + c[0].ax * ax + af, lat[1] + c[1].ax * ax + af,
-                lat[2] + c[2].ax * ax + ar, lat[3] + c[3].ax * ax + ar)
+    def pack(self, p) -> None:
+        law_kernel.pack_facts(p, self.v)
+        law_kernel.pack_fitted(p, self.corners, self.ay_range[1])
 
 
 @dataclass(frozen=True)

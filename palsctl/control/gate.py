@@ -16,44 +16,40 @@ not saturation): the PID's anti-windup reads them on the next cycle
 The order (clamp, scale, slew) is the one the laws' own clamps and the gate
 gave before issue 19 moved them here, so a law's intent gated here gives the
 same torques: the ramp scales what the actuators could give, not an intent
-beyond it.
+beyond it. The arithmetic (and the step's crossfade into the proposal) is
+``law_kernel.gate`` over one preallocated array, compiled with the laws.
 """
 
 from __future__ import annotations
 
-import math
-
+from . import law_kernel
 from .controller import LawInputs, TorqueLimits
 
 NO_SATURATION = (0, 0, 0, 0)
 
 
+class Gate:
+    """The gate over one preallocated array (``law_kernel``'s ``gate``):
+    ``limits`` [N m] x4 fixed, the last command held. ``propose(w, new, old)``
+    sets the proposal (a rung change's crossfade: weight ``w`` of ``new``, the
+    rest of ``old``; ``w`` >= 1: ``new``), ``run(scale, max_step)`` gates the
+    proposal held -> (torques, ok, saturated), ``clear()`` zeroes the last
+    command."""
+
+    def __init__(self, limits, last=(0.0, 0.0, 0.0, 0.0)):
+        self._g = law_kernel.gate_array(limits, last)
+        k = law_kernel.BoundGate(self._g)
+        self.propose, self.run, self.clear = k.propose, k.run, k.clear
+
+
 def gate(proposed, scale: float, limits, last, max_step: float) -> tuple[tuple, bool, tuple]:
-    """``proposed`` [N m] x4, ``scale`` 0..1, ``limits`` [N m] x4, ``last`` the
-    previous gated command [N m] x4, ``max_step`` [N m]. Returns (torques, ok,
-    saturated): ``ok`` False when a non-finite value (or scale) was zeroed."""
-    ok = True
-    if not 0.0 <= scale <= 1.0:          # NaN included
-        scale, ok = 0.0, False
-    out = []
-    sat = []
-    for i in range(4):
-        v = proposed[i]
-        if not math.isfinite(v):
-            v, ok = 0.0, False
-        lim = limits[i]
-        if v > lim:
-            v, s = lim, 1
-        elif v < -lim:
-            v, s = -lim, -1
-        else:
-            s = 0
-        sat.append(s)
-        v *= scale
-        p = last[i]
-        v = p + max_step if v > p + max_step else p - max_step if v < p - max_step else v
-        out.append(lim if v > lim else -lim if v < -lim else v)
-    return tuple(out), ok, tuple(sat)
+    """One gating: ``proposed`` [N m] x4, ``scale`` 0..1, ``limits`` [N m] x4,
+    ``last`` the previous gated command [N m] x4, ``max_step`` [N m]. Returns
+    (torques, ok, saturated): ``ok`` False when a non-finite value (or scale)
+    was zeroed."""
+    g = Gate(limits, last)
+    g.propose(1.0, proposed, proposed)
+    return g.run(scale, max_step)
 
 
 class GatedLaw:
@@ -77,6 +73,7 @@ class GatedLaw:
 
     def reset(self) -> None:
         self.law.reset()
+        self._gate = Gate(self.limits.torque)
         self.last = (0.0, 0.0, 0.0, 0.0)
         self.saturated = NO_SATURATION
         self._t = None
@@ -85,5 +82,6 @@ class GatedLaw:
         dt = self.period if self._t is None else min(max(t - self._t, 0.0), 5.0 * self.period)
         self._t = t
         out = self.law.update(LawInputs(m, accel, self.saturated), dt)
-        self.last, _, self.saturated = gate(out.total, 1.0, self.limits.torque, self.last, self.max_step)
+        self._gate.propose(1.0, out.total, out.total)
+        self.last, _, self.saturated = self._gate.run(1.0, self.max_step)
         return out._replace(total=self.last)

@@ -20,28 +20,36 @@ on but a 2 ms torque loop need not chase.
 
 Pure: no clock, no I/O, no limits. It is a ``Law`` (``control.controller``:
 ``update(inputs, dt)``, ``handover``, ``reset``) so the control step runs it as
-one more rung.
+one more rung. The arithmetic is ``law_kernel.bar`` over preallocated arrays.
 """
 
 from __future__ import annotations
 
 import math
 
-from .controller import ControllerOutput, LawInputs
+from . import law_kernel
+from .controller import ControllerOutput, LawInputs, bind_law
 from .feedforward import VehicleFacts
 
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
+HEIGHTS_ONLY = (0, 0, 0, 0, 0, 0, 4)     # BoundLaw's field positions for inputs that are the four heights alone
+
+
+def _params(facts: VehicleFacts, stiffness: tuple[float, float]):
+    p = law_kernel.params()
+    law_kernel.pack_facts(p, facts)
+    law_kernel.pack_bar(p, *stiffness)
+    return p
 
 
 def bar_torques(facts: VehicleFacts, stiffness: tuple[float, float], heights) -> tuple:
     """Rocker torques [N m] (FL, FR, RL, RR) of bars of roll ``stiffness``
-    (front, rear) [N m/rad] at the suspension compressions ``heights`` [m]."""
-    out = []
-    for axle, track in ((0, facts.track_front), (1, facts.track_rear)):
-        s_l, s_r = heights[2 * axle], heights[2 * axle + 1]
-        force = stiffness[axle] * (s_l - s_r) / (track * track)       # on the body at the left corner, up +
-        out += [force / facts.beta(s_l), -force / facts.beta(s_r)]
-    return tuple(out)
+    (front, rear) [N m/rad] at the suspension compressions ``heights`` [m]
+    (zero where any height is not finite)."""
+    k = law_kernel.BoundLaw(_params(facts, stiffness), law_kernel.state(), law_kernel.inputs_outputs(),
+                            HEIGHTS_ONLY)
+    k.bar(tuple(heights))
+    return k.total()
 
 
 class VirtualAntiRollBar:
@@ -52,6 +60,7 @@ class VirtualAntiRollBar:
             raise ValueError(f"virtual anti-roll bar gain: {gain} must be >= 1 (at least the passive car's bars)")
         self.facts = facts
         self.stiffness = (gain * facts.anti_roll_bar_front, gain * facts.anti_roll_bar_rear)
+        self._kernel = bind_law(_params(facts, self.stiffness))
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
@@ -63,8 +72,7 @@ class VirtualAntiRollBar:
     def update(self, inputs: LawInputs, dt: float) -> ControllerOutput:
         """One cycle from the ride heights alone (IMU and attitude may be stale;
         ``dt`` unused: a bar has no dynamics). Non-finite heights: zero intent."""
-        m = inputs.m
-        heights = (m.height_fl, m.height_fr, m.height_rl, m.height_rr)
-        valid = math.isfinite(sum(heights))
-        out = bar_torques(self.facts, self.stiffness, heights) if valid else ZERO4
+        k = self._kernel
+        valid = k.bar(inputs.m)
+        out = k.total()
         return ControllerOutput(out, ZERO4, ZERO4, math.nan, math.nan, valid, arb=out)

@@ -50,7 +50,7 @@ from ..control.allocation import allocate
 from ..control.controller import Controller, ControllerOutput, LawInputs, TorqueLimits
 from ..control.feedforward import (Calibration, CalibrationError, actuator_ratings, default_calibration_path,
                                    load_calibration)
-from ..control.gate import NO_SATURATION, gate
+from ..control.gate import NO_SATURATION, Gate
 from ..control.inputs import ControllerInputs, all_finite
 from ..control.virtual_arb import VirtualAntiRollBar
 from ..errors import ConfigError
@@ -204,7 +204,7 @@ class ControlStep:
         self._mode = "OFF"
         self._ramp = s.ramp_time_s
         self._fade, self._fade_from = 1.0, ZERO4     # rung crossfade: weight of the new law, the command it left
-        self._proposed = ZERO4
+        self._gate = Gate(self.limits.torque)      # holds the proposal (the crossfade's) and the last command
         self._saturated = NO_SATURATION       # the gate's flags of the last cycle: the PID's anti-windup
         self._law_t: float | None = None      # when the running law last ran (None: since a handover)
         self._torque_valid = True
@@ -263,13 +263,11 @@ class ControlStep:
                 new = law.total
                 if lost or self.supervisor.corners.derated:
                     new = self._reallocate(new, m, lost, measured)
-            w = self._fade
-            self._proposed = new if w >= 1.0 else tuple(w * n + (1.0 - w) * o for n, o in zip(new, self._fade_from))
+            self._gate.propose(self._fade, new, self._fade_from)
         # else: hold the last proposal; the falling scale ramps it out
         if dt > self._command_timeout:       # the actuators timed out in the gap: they sit at zero (DBC)
-            self.torque = ZERO4
-        self.torque, self._torque_valid, self._saturated = gate(self._proposed, d.scale, self.limits.torque,
-                                                                self.torque, self._slew())
+            self._gate.clear()
+        self.torque, self._torque_valid, self._saturated = self._gate.run(d.scale, self._slew())
         self.supervisor.corners.note_command(self.torque)
         self.decision, self.output, self.health, self.t = d, law, health, t
         self.cycles += 1

@@ -1,0 +1,412 @@
+"""The control laws' and the gate's arithmetic (palsctl.control: pid,
+feedforward, controller, virtual_arb, gate) as scalar loops over flat
+preallocated float64 arrays, written in place -- no allocation per cycle.
+
+One source, three ways to run it, as ``palsctl.estimation.kalman_kernel``:
+compiled ahead of time by Cython at wheel build (the types in
+``law_kernel.pxd``; the extension shadows this file on import: the daemon's
+path), compiled by numba (``palsctl.compiled``) for the batch where the
+extension is not built, or interpreted as written -- the reference that
+tests/test_law_kernel.py holds the compiled ones to.
+
+Arrays (their layout is named by the index constants below):
+
+* ``p`` [NP]: a law's parameters, written once (``params`` and the ``pack_*``
+  functions): the PID's gains per axis and its loops' corner signs, the
+  feedforward model's coefficients, the leverage beta(s), the virtual bar's
+  stiffness and tracks;
+* ``x`` [NX]: a law's dynamic state: the PID's four integrals [rad s], its
+  filtered pitch and roll rates [rad/s], whether it has started;
+* ``io`` [NIO]: a cycle's inputs (attitude [rad], rates [rad/s], ride heights
+  [m], speed [m/s], the feedforward's ax, ay [m/s^2], the gate's saturation
+  flags of the previous cycle) and outputs (total, feedforward and PID torque
+  [N m] per corner: FL, FR, RL, RR);
+* ``g`` [NG]: the gate's proposal, limits, last command (written in place: the
+  new command) [N m] and saturation flags.
+
+Floating-point semantics are numpy's: NaN and infinity propagate, nothing
+raises; the arithmetic is the object code's that it replaced, operation for
+operation (tests/law_oracle.py keeps that code; the step's golden torques,
+tests/test_step_equivalence.py, hold to 1e-9 N m)."""
+
+import math
+
+import numpy as np
+
+# --- p: parameters --------------------------------------------------------------
+KP_PITCH = 0           # [N m/rad], then KI [N m/(rad s)], KD [N m s/rad], the D filter [Hz]
+KP_ROLL = 4            # the same four for roll
+SIGNS = 8              # 4 loops (pitch front, pitch rear, roll front, roll rear) x 4 corners: eqs. (17), (18)
+MODEL = 24             # the feedforward model: NO_MODEL, FITTED or STEADY_STATE
+FIT_AY = 25            # fitted: c1, c2, c3 of dF = c1 ay + c2 ay^2 + c3 ay^3 per corner (12)
+FIT_AX = 37            # fitted: k of dF = k ax per corner (4)
+AY_HI = 41             # fitted: the upper end of the fitted ay range [m/s^2]
+SS_KX = 42             # steady state, eqs. (3), (4): kx, ky front, ky rear [N per m/s^2]
+DOWNFORCE = 45         # eq. (5)'s aero coefficients front, rear [N s^2/m^2]
+BETA = 47              # beta0 [N per N m], beta1 [per m], beta2 [per m^2]
+TRACK = 50             # front, rear [m]
+BAR = 52               # the virtual bar's roll stiffness front, rear [N m/rad]
+NP = 54
+NO_MODEL = 0.0
+FITTED = 1.0
+STEADY_STATE = 2.0
+# the loops' corner signs (pitch: T1 = T2 = u_pf, T3 = T4 = -u_pr; roll: T1 = -T2 = u_rf, T3 = -T4 = u_rr)
+LOOP_SIGNS = ((1.0, 1.0, 0.0, 0.0), (0.0, 0.0, -1.0, -1.0), (1.0, -1.0, 0.0, 0.0), (0.0, 0.0, 1.0, -1.0))
+
+# --- x: state -------------------------------------------------------------------
+INTEGRAL = 0           # 4 loops [rad s]
+RATE_F = 4             # filtered pitch, roll rate [rad/s]
+STARTED = 6            # 0: the next update seeds the rate filters
+NX = 7
+
+# --- io: one cycle's inputs and outputs ------------------------------------------
+IN_PITCH = 0           # [rad]
+IN_ROLL = 1
+IN_PITCH_RATE = 2      # [rad/s]
+IN_ROLL_RATE = 3
+IN_HEIGHT = 4          # FL, FR, RL, RR [m]
+IN_SPEED = 8           # [m/s]
+IN_AX = 9              # the feedforward's accelerations [m/s^2]
+IN_AY = 10
+IN_SAT = 11            # the gate's flags of the previous cycle (+1, -1, 0) per corner
+OUT_TOTAL = 15         # [N m] per corner
+OUT_FF = 19
+OUT_PID = 23
+NIO = 27
+
+# --- g: the gate ------------------------------------------------------------------
+G_PROPOSED = 0         # the law's intent [N m] per corner
+G_LIMIT = 4            # saturation [N m] per corner
+G_LAST = 8             # the last gated command, overwritten by the new one [N m]
+G_SAT = 12             # +1 / -1 / 0: the proposal beyond the upper / lower limit / inside
+NG = 16
+
+TWO_PI = 2.0 * math.pi
+MAX_FLOAT = 1.7976931348623157e308      # the largest finite float64
+
+
+def finite(v):
+    """True when ``v`` is neither NaN nor infinite (a comparison with NaN is false)."""
+    return abs(v) <= MAX_FLOAT
+
+
+def leverage(beta0, beta1, beta2, s):
+    """beta(s) = beta0 + beta1 s + beta2 s^2 [N per N m] at compression ``s`` [m]."""
+    return beta0 + beta1 * s + beta2 * s * s
+
+
+def beta(p, s):
+    """``leverage`` with ``p``'s coefficients."""
+    return leverage(p[BETA], p[BETA + 1], p[BETA + 2], s)
+
+
+def pid(p, x, io, dt):
+    """The attitude PID (palsctl.control.pid), ``dt`` [s] after its last update:
+    state ``x`` advanced, the corner torques into io[OUT_PID:OUT_PID + 4]."""
+    if x[STARTED] == 0.0:
+        x[RATE_F] = io[IN_PITCH_RATE]
+        x[RATE_F + 1] = io[IN_ROLL_RATE]
+        x[STARTED] = 1.0
+    a_pitch = 1.0 - math.exp(-TWO_PI * p[KP_PITCH + 3] * dt)
+    a_roll = 1.0 - math.exp(-TWO_PI * p[KP_ROLL + 3] * dt)
+    x[RATE_F] += a_pitch * (io[IN_PITCH_RATE] - x[RATE_F])
+    x[RATE_F + 1] += a_roll * (io[IN_ROLL_RATE] - x[RATE_F + 1])
+    saturated = False
+    for i in range(4):
+        if io[IN_SAT + i] != 0.0:
+            saturated = True
+    for i in range(4):
+        io[OUT_PID + i] = 0.0
+    for loop in range(4):
+        axis = loop // 2                    # 0: pitch, 1: roll
+        angle = io[IN_PITCH + axis]
+        g = KP_PITCH + 4 * axis
+        signs = SIGNS + 4 * loop
+        # the direction this loop's integral pushes each corner: sign * (-Ki * angle)
+        push = -angle
+        blocked = False
+        if saturated:
+            for i in range(4):
+                if io[IN_SAT + i] * p[signs + i] * push > 0.0:
+                    blocked = True
+        if not blocked:
+            x[INTEGRAL + loop] += angle * dt
+        u = -(p[g] * angle + p[g + 1] * x[INTEGRAL + loop] + p[g + 2] * x[RATE_F + axis])
+        for i in range(4):
+            io[OUT_PID + i] += p[signs + i] * u
+
+
+def delta_fz(p, ax, ay, speed, out, k):
+    """The tyre-load increments [N] (FL, FR, RL, RR) of ``p``'s model at ``ax``,
+    ``ay`` [m/s^2] and ``speed`` [m/s] into out[k:k + 4] (palsctl.control.feedforward)."""
+    af = 0.5 * p[DOWNFORCE] * speed * speed          # eq. (5)
+    ar = 0.5 * p[DOWNFORCE + 1] * speed * speed
+    if p[MODEL] == STEADY_STATE:
+        dx = -p[SS_KX] * ax                          # braking loads the front
+        df = p[SS_KX + 1] * ay                       # a left turn loads the right
+        dr = p[SS_KX + 2] * ay
+        out[k] = dx - df + af
+        out[k + 1] = dx + df + af
+        out[k + 2] = -dx - dr + ar
+        out[k + 3] = -dx + dr + ar
+        return
+    # the fit, made turning left; a right turn is its mirror image; beyond the fitted
+    # range the cubic continues along its end tangent
+    mirror = ay < 0.0
+    a = -ay if mirror else ay
+    hi = p[AY_HI]
+    a_c = a if a < hi else hi
+    a_extra = a - a_c
+    for i in range(4):
+        c1 = p[FIT_AY + 3 * i]
+        c2 = p[FIT_AY + 3 * i + 1]
+        c3 = p[FIT_AY + 3 * i + 2]
+        f = a_c * (c1 + a_c * (c2 + a_c * c3))
+        slope = c1 + 2.0 * c2 * a_c + 3.0 * c3 * a_c * a_c
+        j = i ^ 1 if mirror else i               # mirrored: left and right corners swapped
+        out[k + j] = f + slope * a_extra
+    out[k] = out[k] + p[FIT_AX] * ax + af
+    out[k + 1] = out[k + 1] + p[FIT_AX + 1] * ax + af
+    out[k + 2] = out[k + 2] + p[FIT_AX + 2] * ax + ar
+    out[k + 3] = out[k + 3] + p[FIT_AX + 3] * ax + ar
+
+
+def feedforward_pid(p, x, io, dt):
+    """The PID and, with a model, the feedforward dF_i / beta(s_i) at
+    io[IN_AX], io[IN_AY] (nothing when either is not finite: an estimator that
+    lost itself adds nothing); io's outputs written, the total their sum."""
+    pid(p, x, io, dt)
+    ax = io[IN_AX]
+    ay = io[IN_AY]
+    if p[MODEL] != NO_MODEL and finite(ax) and finite(ay):
+        delta_fz(p, ax, ay, io[IN_SPEED], io, OUT_FF)
+        for i in range(4):
+            io[OUT_FF + i] = io[OUT_FF + i] / beta(p, io[IN_HEIGHT + i])
+    else:
+        for i in range(4):
+            io[OUT_FF + i] = 0.0
+    for i in range(4):
+        io[OUT_TOTAL + i] = io[OUT_FF + i] + io[OUT_PID + i]
+
+
+def bar(p, io):
+    """The virtual anti-roll bar (palsctl.control.virtual_arb) at the ride heights
+    io[IN_HEIGHT:IN_HEIGHT + 4] into io[OUT_TOTAL:OUT_TOTAL + 4]: per axle
+    T_L = K (s_L - s_R) / (t^2 beta(s_L)), T_R = -K (s_L - s_R) / (t^2 beta(s_R)).
+    Non-finite heights: zero, and False."""
+    s = io[IN_HEIGHT] + io[IN_HEIGHT + 1] + io[IN_HEIGHT + 2] + io[IN_HEIGHT + 3]
+    if not finite(s):
+        for i in range(4):
+            io[OUT_TOTAL + i] = 0.0
+        return False
+    for axle in range(2):
+        s_l = io[IN_HEIGHT + 2 * axle]
+        s_r = io[IN_HEIGHT + 2 * axle + 1]
+        track = p[TRACK + axle]
+        force = p[BAR + axle] * (s_l - s_r) / (track * track)     # on the body at the left corner, up +
+        io[OUT_TOTAL + 2 * axle] = force / beta(p, s_l)
+        io[OUT_TOTAL + 2 * axle + 1] = -force / beta(p, s_r)
+    return True
+
+
+def gate(g, scale, max_step):
+    """The gate (palsctl.control.gate) on g's proposal at the supervisor's
+    ``scale`` (0..1) and the step ``max_step`` [N m] from g's last command,
+    which it overwrites; g's saturation flags written. False when a non-finite
+    proposal (or scale) was taken as zero."""
+    ok = True
+    if not (scale >= 0.0 and scale <= 1.0):     # NaN included
+        scale = 0.0
+        ok = False
+    for i in range(4):
+        v = g[G_PROPOSED + i]
+        if not finite(v):
+            v = 0.0
+            ok = False
+        lim = g[G_LIMIT + i]
+        if v > lim:
+            v = lim
+            g[G_SAT + i] = 1.0
+        elif v < -lim:
+            v = -lim
+            g[G_SAT + i] = -1.0
+        else:
+            g[G_SAT + i] = 0.0
+        v *= scale
+        last = g[G_LAST + i]
+        if v > last + max_step:
+            v = last + max_step
+        elif v < last - max_step:
+            v = last - max_step
+        if v > lim:
+            v = lim
+        elif v < -lim:
+            v = -lim
+        g[G_LAST + i] = v
+    return ok
+
+
+def crossfade(g, w, new, old):
+    """g's proposal = w new + (1 - w) old per corner (a rung change's linear
+    crossfade, weight ``w`` of the new law); ``new`` and ``old`` [N m] x4 as
+    the step holds them. ``w`` >= 1: ``new`` itself."""
+    for i in range(4):
+        if w >= 1.0:
+            g[G_PROPOSED + i] = new[i]
+        else:
+            g[G_PROPOSED + i] = w * new[i] + (1.0 - w) * old[i]
+
+
+# --- the Python side's bindings (compiled with the module; not for numba) ----------------
+class BoundLaw:
+    """A law's arrays ``p``, ``x``, ``io`` bound to the kernels once (a bound
+    array costs a compiled kernel nothing, a passed one a buffer acquisition),
+    and the positions in the inputs tuple (``palsctl.control.inputs.FIELDS``)
+    of what the laws read: ``fields`` = (pitch, roll, pitch_rate, roll_rate,
+    height_fl -- the four heights follow it --, vehicle_speed, count)."""
+
+    def __init__(self, p, x, io, fields):
+        self.p, self.x, self.io = p, x, io
+        self.f_pitch, self.f_roll, self.f_pitch_rate, self.f_roll_rate, self.f_height, self.f_speed, \
+            self.n_fields = fields
+
+    def controller(self, m, ax, ay, dt, saturated):
+        """``feedforward_pid`` on the inputs tuple ``m`` at ``ax``, ``ay``
+        [m/s^2], ``dt`` [s], with the gate's flags ``saturated`` (4 numbers).
+        False, and nothing run, when any field of ``m`` is not finite (their
+        sum, as the object code took it)."""
+        io = self.io
+        s = 0.0
+        for i in range(self.n_fields):
+            s += m[i]
+        if not finite(s):
+            return False
+        io[IN_PITCH] = m[self.f_pitch]
+        io[IN_ROLL] = m[self.f_roll]
+        io[IN_PITCH_RATE] = m[self.f_pitch_rate]
+        io[IN_ROLL_RATE] = m[self.f_roll_rate]
+        for i in range(4):
+            io[IN_HEIGHT + i] = m[self.f_height + i]
+            io[IN_SAT + i] = saturated[i]
+        io[IN_SPEED] = m[self.f_speed]
+        io[IN_AX] = ax
+        io[IN_AY] = ay
+        feedforward_pid(self.p, self.x, io, dt)
+        return True
+
+    def bar(self, m):
+        """``bar`` at ``m``'s ride heights."""
+        io = self.io
+        for i in range(4):
+            io[IN_HEIGHT + i] = m[self.f_height + i]
+        return bar(self.p, io)
+
+    def parts(self):
+        """(total, feedforward, PID) [N m] x4 each, of the last update."""
+        io = self.io
+        return ((io[OUT_TOTAL], io[OUT_TOTAL + 1], io[OUT_TOTAL + 2], io[OUT_TOTAL + 3]),
+                (io[OUT_FF], io[OUT_FF + 1], io[OUT_FF + 2], io[OUT_FF + 3]),
+                (io[OUT_PID], io[OUT_PID + 1], io[OUT_PID + 2], io[OUT_PID + 3]))
+
+    def total(self):
+        """The total [N m] x4 of the last update."""
+        io = self.io
+        return (io[OUT_TOTAL], io[OUT_TOTAL + 1], io[OUT_TOTAL + 2], io[OUT_TOTAL + 3])
+
+
+class BoundGate:
+    """The gate's array ``g`` bound to the kernels once (see ``BoundLaw``):
+    ``propose`` writes the proposal, ``run`` gates the proposal it holds (a
+    state without a law holds the last one)."""
+
+    def __init__(self, g):
+        self.g = g
+
+    def propose(self, w, new, old):
+        """The proposal: the ``crossfade`` of ``new`` and ``old`` [N m] x4 at weight ``w`` (>= 1: ``new``)."""
+        crossfade(self.g, w, new, old)
+
+    def run(self, scale, max_step):
+        """``gate`` on the proposal held: (command [N m] x4, ok, saturation flags x4)."""
+        g = self.g
+        ok = gate(g, scale, max_step)
+        return ((g[G_LAST], g[G_LAST + 1], g[G_LAST + 2], g[G_LAST + 3]), ok,
+                (int(g[G_SAT]), int(g[G_SAT + 1]), int(g[G_SAT + 2]), int(g[G_SAT + 3])))
+
+    def clear(self):
+        """The last command set to zero (the actuators timed out to it)."""
+        for i in range(4):
+            self.g[G_LAST + i] = 0.0
+
+
+# --- allocation and the parameters' packing (start-up, Python objects) -----------------------
+def state():
+    """A law's state array, as after ``reset``."""
+    return np.zeros(NX)
+
+
+def reset(x):
+    """A law's state back to the start: integrals zero, the rate filters seeded on the next update."""
+    for i in range(NX):
+        x[i] = 0.0
+
+
+def integrals(x):
+    """The PID's four integrals [rad s] (pitch front, pitch rear, roll front, roll rear)."""
+    return [x[INTEGRAL], x[INTEGRAL + 1], x[INTEGRAL + 2], x[INTEGRAL + 3]]
+
+
+def inputs_outputs():
+    """A cycle's io array."""
+    return np.zeros(NIO)
+
+
+def gate_array(limits, last=(0.0, 0.0, 0.0, 0.0)):
+    """The gate's array with per-corner ``limits`` and the ``last`` command [N m], nothing proposed."""
+    g = np.zeros(NG)
+    for i in range(4):
+        g[G_LIMIT + i] = limits[i]
+        g[G_LAST + i] = last[i]
+    return g
+
+
+def params():
+    """A parameter array with the PID loops' corner signs, everything else zero."""
+    p = np.zeros(NP)
+    for loop in range(4):
+        for i in range(4):
+            p[SIGNS + 4 * loop + i] = LOOP_SIGNS[loop][i]
+    return p
+
+
+def pack_gains(p, pitch, roll):
+    """The PID's gains per axis (``gains.PID``: kp, ki, kd, d_filter_hz) into ``p``."""
+    for k, g in ((KP_PITCH, pitch), (KP_ROLL, roll)):
+        p[k], p[k + 1], p[k + 2], p[k + 3] = g.kp, g.ki, g.kd, g.d_filter_hz
+
+
+def pack_facts(p, facts):
+    """The vehicle's leverage, tracks and aero (``feedforward.VehicleFacts``) into ``p``."""
+    p[BETA], p[BETA + 1], p[BETA + 2] = facts.beta0, facts.beta1, facts.beta2
+    p[TRACK], p[TRACK + 1] = facts.track_front, facts.track_rear
+    p[DOWNFORCE], p[DOWNFORCE + 1] = facts.downforce_front, facts.downforce_rear
+
+
+def pack_fitted(p, corners, ay_hi):
+    """The fitted model (``feedforward.CornerFit`` x4, the fit's upper ay) into ``p``."""
+    p[MODEL] = FITTED
+    for i, c in enumerate(corners):
+        p[FIT_AY + 3 * i], p[FIT_AY + 3 * i + 1], p[FIT_AY + 3 * i + 2] = c.ay
+        p[FIT_AX + i] = c.ax
+    p[AY_HI] = ay_hi
+
+
+def pack_steady_state(p, kx, ky_front, ky_rear):
+    """The steady-state model's coefficients (eqs. (3), (4)) into ``p``."""
+    p[MODEL] = STEADY_STATE
+    p[SS_KX], p[SS_KX + 1], p[SS_KX + 2] = kx, ky_front, ky_rear
+
+
+def pack_bar(p, front, rear):
+    """The virtual bar's roll stiffness [N m/rad] into ``p``."""
+    p[BAR], p[BAR + 1] = front, rear
