@@ -15,8 +15,11 @@ from Cython.Build import cythonize
 from setuptools import Extension, setup
 
 # module name: the .py it compiles (and shadows); no debug information (-g0):
-# 0.3 instead of 1.6 MB on the ECU's flash
-KERNELS = [Extension(name, [name.replace(".", "/") + ".py"], extra_compile_args=["-g0"])
+# 0.3 instead of 1.6 MB on the ECU's flash; no fused multiply-add contraction
+# (-ffp-contract=off: gcc contracts a*b + c by default where the target has FMA,
+# e.g. aarch64, and the compiled laws then differ from the interpreted source in
+# the last bit)
+KERNELS = [Extension(name, [name.replace(".", "/") + ".py"], extra_compile_args=["-g0", "-ffp-contract=off"])
            for name in ("palsctl.estimation.kalman_kernel", "palsctl.control.law_kernel")]
 
 # C semantics where they equal numpy's: no bounds or wrap-around checks (the

@@ -4,6 +4,7 @@
 # layout's index constants are C constants here (a Python global read per index
 # would cost more than the arithmetic); the array sizes stay Python objects.
 import cython
+cimport libc.math as math       # math.exp: C's, not a Python call
 
 cdef Py_ssize_t KP_PITCH, KP_ROLL, SIGNS, MODEL, FIT_AY, FIT_AX, AY_HI, SS_KX, DOWNFORCE, BETA, TRACK, BAR
 cdef Py_ssize_t INTEGRAL, RATE_F, STARTED
@@ -42,9 +43,9 @@ cpdef void crossfade(double[::1] g, double w, object new, object old) except *
 cdef class BoundLaw:
     cdef double[::1] p, x, io
     cdef Py_ssize_t f_pitch, f_roll, f_pitch_rate, f_roll_rate, f_height, f_speed, n_fields
-    @cython.locals(s=double, i=Py_ssize_t)
+    @cython.locals(t=tuple, s=double, v=double, i=Py_ssize_t)
     cpdef bint controller(self, object m, double ax, double ay, double dt, object saturated) except? False
-    @cython.locals(i=Py_ssize_t)
+    @cython.locals(t=tuple, i=Py_ssize_t)
     cpdef bint bar(self, object m) except? False
     cpdef tuple parts(self)
     cpdef tuple total(self)

@@ -81,7 +81,7 @@ G_LAST = 8             # the last gated command, overwritten by the new one [N m
 G_SAT = 12             # +1 / -1 / 0: the proposal beyond the upper / lower limit / inside
 NG = 16
 
-TWO_PI = 2.0 * math.pi
+TWO_PI = 2.0 * 3.141592653589793       # 2 math.pi (compiled, ``math`` is libc's: exp in C, no pi)
 MAX_FLOAT = 1.7976931348623157e308      # the largest finite float64
 
 
@@ -276,19 +276,21 @@ class BoundLaw:
         False, and nothing run, when any field of ``m`` is not finite (their
         sum, as the object code took it)."""
         io = self.io
+        t = tuple(m)                # a plain tuple (indexed in C; a NamedTuple's items cost 10x as much)
         s = 0.0
         for i in range(self.n_fields):
-            s += m[i]
+            v = t[i]                # (a C double: the sum in C)
+            s += v
         if not finite(s):
             return False
-        io[IN_PITCH] = m[self.f_pitch]
-        io[IN_ROLL] = m[self.f_roll]
-        io[IN_PITCH_RATE] = m[self.f_pitch_rate]
-        io[IN_ROLL_RATE] = m[self.f_roll_rate]
+        io[IN_PITCH] = t[self.f_pitch]
+        io[IN_ROLL] = t[self.f_roll]
+        io[IN_PITCH_RATE] = t[self.f_pitch_rate]
+        io[IN_ROLL_RATE] = t[self.f_roll_rate]
         for i in range(4):
-            io[IN_HEIGHT + i] = m[self.f_height + i]
+            io[IN_HEIGHT + i] = t[self.f_height + i]
             io[IN_SAT + i] = saturated[i]
-        io[IN_SPEED] = m[self.f_speed]
+        io[IN_SPEED] = t[self.f_speed]
         io[IN_AX] = ax
         io[IN_AY] = ay
         feedforward_pid(self.p, self.x, io, dt)
@@ -297,8 +299,9 @@ class BoundLaw:
     def bar(self, m):
         """``bar`` at ``m``'s ride heights."""
         io = self.io
+        t = tuple(m)
         for i in range(4):
-            io[IN_HEIGHT + i] = m[self.f_height + i]
+            io[IN_HEIGHT + i] = t[self.f_height + i]
         return bar(self.p, io)
 
     def parts(self):
