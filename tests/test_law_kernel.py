@@ -217,7 +217,7 @@ def test_the_laws_and_the_gate_give_the_object_codes_torques(seed, mode, special
         last, _, sat = got
 
 
-def test_a_stale_or_missing_extension_is_seen():
+def test_the_extension_has_the_sources_functions_and_layout():
     """The extension, where built, is the .py's: the same layout (a stale one after a layout edit
     reads the wrong slots: the equivalence tests above fail) and the same functions."""
     if not COMPILED:
