@@ -94,6 +94,13 @@ if such frames persist the message goes stale like a silent one. Every
 transition, rung change, latch and refused mode request is an event with a
 reason. Pure: time and health are passed in.
 
+Numerics: the cycle's arithmetic (rung choice, streaks, trips, latches, state,
+ramp, the corners' plausibility) is ``safety_kernel``, over flat arrays that
+the classes here allocate once; the wheel compiles it with Cython (the
+daemon's path). The classes write a cycle's inputs in, call it, and build
+events, their reasons and the dict/set views (``CornerMonitor.lost``...) only
+when the kernel says something changed.
+
 ``control.gate.gate`` is the last word on every torque command: non-finite ->
 zero (and a fault), the supervisor's ramp scale, the per-corner limits and the
 rate limit.
@@ -102,13 +109,18 @@ rate limit.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cache
 from enum import IntEnum, IntFlag
 from typing import NamedTuple
 
+from . import safety_kernel as K, safety_layout as L
 from .bus.receive import Health
+from .compiled import compiled as compile_kernel
 from .contract import contract
 from .control.modes import ESTIMATOR, TABLE as MODE_TABLE
+from .safety_layout import (DISAGREE_IMPULSE, DISAGREE_NM, DISAGREE_S, ENVELOPE_FRAMES,  # noqa: F401 (the rules'
+                            FOREIGN_HOLD, MIN_CORNERS, REARM_CLEAR_S, SILENT_FRAMES)    # numbers, for callers)
 
 _C = contract()
 State = IntEnum("State", {name: value for value, name in enumerate(_C.states)})
@@ -130,43 +142,40 @@ ACTUATOR_DEGRADE = _C.actuator_mask("OVERTEMP", "CMD_TIMEOUT")       # derating,
 DERATING = _C.actuator_mask("OVERTEMP")
 TIMED_OUT = _C.actuator_mask("CMD_TIMEOUT")
 CORNERS = _C.corners
-# Corner health (see the module doc). Healthy tracking on the plant (PMSM, sensors on): the measured
-# torque within 1.3 N m of the 20 ms command envelope in the 45 mph fishhook and the ISO step steer;
-# in the 55 mph fishhook, with wheel lift, up to 72 N m against the command's direction for < 50 ms
-# (and overshoot to 455 N m, the plant's unbounded-torque defect of the physical-actuator issue).
-DISAGREE_NM = 50.0        # [N m] outside the command envelope: far above noise (0.3 N m) and lag
-DISAGREE_S = 0.1          # [s] for this long: ten Actuator_Status frames, twice the wheel-lift transients
-DISAGREE_IMPULSE = 25.0   # [N m s] or sooner, once the excess beyond DISAGREE_NM integrates to this (a corner
-                          # stuck against a reversing command: 80 ms after the first frame beyond the bound in the
-                          # 45 mph fishhook, the excess growing as the command leaves). Measured (the fault table's
-                          # fishhooks): the healthy car's largest 1.7 N m s; a healthy drive beside a stuck one, the
-                          # rocker driven past what it can follow, up to 16.8 N m s (measured with DISAGREE_IMPULSE off)
-ENVELOPE_FRAMES = 10      # the commands of the last 20 ms: Actuator_Status's 10 ms period and the drive's lag
-SILENT_FRAMES = 10        # Actuator_Status frames (100 ms) with a corner's value frozen: it stopped answering
 MEAS_FULL_SCALE = _C.ranges["Actuator_Status"][f"MeasTorque{CORNERS[0]}"][1]   # [N m] a reading pinned here is
                           # saturated, not frozen (the plant's overshoot beyond its peak reads 300 N m)
-MIN_CORNERS = 2           # fewer healthy corners than this: FAULT (one corner alone mostly heaves the body)
-REARM_CLEAR_S = 0.3       # [s] a corner lost by its own OVERCURRENT/SENSOR report is back once its Actuator_Health
-                          # has been clear this long: three 100 ms frames after the drive restarted (the DBC's
-                          # FaultFL comment: the bit clears on the first frame after a restart with no new trip;
-                          # the plant's drive restarts ~40 ms after a trip)
 DEGRADE_FAULTS = int(Fault.ACTUATOR_HEALTH_STALE | Fault.OVERRUN | Fault.CAN_ERROR_PASSIVE
                      | Fault.FOREIGN_SENDER)     # the mode is kept (a plain int: IntFlag arithmetic is slow)
-FOREIGN_HOLD = 1.0                       # [s] FOREIGN_SENDER stays this long after the last foreign frame
 MODES = _C.modes
 REQUESTABLE = _C.requestable_modes       # the ladder's own rungs (VIRTUAL_ARB) are not requested, entered
 
 NEEDS = {m.name: m.needs for m in MODE_TABLE.values()}      # what each rung needs (control.modes)
 LADDER = {m.name: m.ladder for m in MODE_TABLE.values() if m.ladder}
 LATE = "LATE_COMMAND"                    # the loop-timing trip cause (and its fault's name)
-_WATCHED_BITS = tuple((message, int(Fault[name])) for message, name in WATCHED.items())
+TIMING_SAFE_RUNGS = ("VIRTUAL_ARB",)     # what a latched late-command cause leaves
+CAN_PASSIVE, CAN_BUS_OFF = "error-passive", "bus-off"     # palsctl.bus.canerror states
+# the kernel's cause bits: the watched messages in order, the estimator, a late command
+CAUSES = (*WATCHED, ESTIMATOR, LATE)
+if (len(CAUSES) != L.N_CAUSES or CAUSES.index(ESTIMATOR) != L.B_ESTIMATOR or CAUSES.index(LATE) != L.B_LATE
+        or len(MODES) != L.N_RUNGS or max(_C.fault_bits.values()) >= 1 << 32):
+    raise ImportError("palsctl.safety_kernel's layout does not match the contract's messages, modes or faults")
+_WATCHED_BITS = tuple((message, int(Fault[name]), 1 << k) for k, (message, name) in enumerate(WATCHED.items()))
+_INPUT_RANGE, _MODE_REJECTED = int(Fault.INPUT_RANGE), int(Fault.MODE_REJECTED)
+_CAN_FLAGS = {CAN_PASSIVE: L.IN_CAN_PASSIVE, CAN_BUS_OFF: L.IN_CAN_BUS_OFF}
+_LOW32 = (1 << 32) - 1
 
 
 def fault_names(faults: int) -> list[str]:
     """The names of the bits of ``faults``, sorted (events, the status record)."""
     return sorted(_C.fault_names(faults))
-TIMING_SAFE_RUNGS = ("VIRTUAL_ARB",)     # what a latched late-command cause leaves
-CAN_PASSIVE, CAN_BUS_OFF = "error-passive", "bus-off"     # palsctl.bus.canerror states
+
+
+def _causes(mask: int) -> set:
+    return {c for k, c in enumerate(CAUSES) if mask >> k & 1}
+
+
+def _mask(causes) -> int:
+    return sum(1 << CAUSES.index(c) for c in causes if c in CAUSES)
 
 
 @dataclass(frozen=True)
@@ -185,52 +194,101 @@ class Decision(NamedTuple):           # one per cycle: a tuple is cheap to build
     events: tuple
 
 
-@dataclass
+class _Slot:
+    """An attribute kept in one of the kernel's arrays (the object's ``array``
+    attribute, at ``index``), read as ``kind``."""
+
+    def __init__(self, array: str, index: int, kind=float):
+        self.array, self.index, self.kind = array, index, kind
+
+    def __get__(self, obj, owner=None):
+        return self if obj is None else self.kind(getattr(obj, self.array)[self.index])
+
+    def __set__(self, obj, value) -> None:
+        getattr(obj, self.array)[self.index] = value
+
+
+@cache
+def numba_kernel():
+    """safety_kernel's functions compiled by numba, with a ``Bound`` over them:
+    what the batch simulator runs where the Cython extension is not built
+    (``compiled=True``); None where it is built or numba is not installed."""
+    supervise = compile_kernel(K.supervise, (K.recent, K.corners))
+    if supervise is K.supervise:
+        return None
+    corners, note = compile_kernel(K.corners, (K.recent,)), compile_kernel(K.note_command)
+
+    class Bound(K.Bound):
+        def supervise(self, t, dt, lost, faults, crc, counter, foreign, overruns, act, flags):
+            return supervise(self.si, self.sf, self.ci, self.cf, t, dt, lost, faults, crc, counter, foreign,
+                             overruns, act, flags)
+
+        def corners(self, t, reports, measured_new):
+            return corners(self.ci, self.cf, t, reports, measured_new)
+
+        def note_command(self, t0, t1, t2, t3):
+            note(self.ci, self.cf, t0, t1, t2, t3)
+
+    return type("numba_safety_kernel", (), {"Bound": Bound})
+
+
 class CornerMonitor:
     """Which corners are lost and why (the module doc's corner health). Pure:
-    the control step passes the per-corner reports and notes every command."""
+    the control step passes the per-corner reports and notes every command.
+    ``lost`` (corner index -> reason), ``derated`` (corner index -> the torque
+    [N m] it still gives), ``kept`` (lost for good: no return without a mode
+    request), ``silent`` (lost corners that stopped answering: torque unknown)
+    and ``mask`` are views of the kernel's arrays, rebuilt when it reports a
+    change; change them through ``lose`` and ``rearm`` only."""
 
-    lost: dict = field(default_factory=dict)             # corner index -> reason
-    derated: dict = field(default_factory=dict)          # corner index -> the torque [N m] it still gives
-    _commands: list = field(default_factory=list)        # the last ENVELOPE_FRAMES gated commands
-    _since: list = field(default_factory=lambda: [None] * 4)     # disagreement start per corner [s]
-    _excess: list = field(default_factory=lambda: [0.0] * 4)     # its excess beyond DISAGREE_NM, integrated [N m s]
-    _short: list = field(default_factory=lambda: [0.0] * 4)      # the most a short corner gave meanwhile [N m]
-    _last_t: float | None = None                                 # time of the last judged Actuator_Status [s]
-    _frozen: list = field(default_factory=lambda: [0] * 4)       # frames in a row with the value unchanged
-    _last_meas: tuple | None = None
-    rearm_losses: int = 3                # a corner's report losses within rearm_window keeping it lost (the
-    rearm_window: float = 10.0           # [s] supervisor's latch_trips / latch_window_s, set by the Supervisor)
-    kept: set = field(default_factory=set)               # corners lost for good: no return without a mode request
-    silent: set = field(default_factory=set)             # lost corners that stopped answering: torque unknown
-    _by_report: dict = field(default_factory=dict)       # corner -> time [s] its report went clear (None: not yet)
-    _losses: dict = field(default_factory=dict)          # corner -> times [s] it was lost by its report
+    rearm_losses = _Slot("_ci", L.C_REARM_LOSSES, int)    # a corner's report losses within rearm_window keeping
+    rearm_window = _Slot("_cf", L.G_REARM_WINDOW)         # [s] it lost (the supervisor's latch_trips, window)
+
+    def __init__(self, rearm_losses: int = 3, rearm_window: float = 10.0):
+        self._ci, self._cf = K.corner_arrays()
+        ci, cf = self._ci, self._cf
+        ci[L.C_FATAL], ci[L.C_TIMED_OUT], ci[L.C_DERATING] = ACTUATOR_FATAL, TIMED_OUT, DERATING
+        cf[L.G_FULL_SCALE] = MEAS_FULL_SCALE
+        self.rearm_losses, self.rearm_window = rearm_losses, rearm_window
+        self.lost: dict = {}
+        self.derated: dict = {}
+        self.kept: set = set()
+        self.silent: set = set()
+        self.mask = 0                    # LostCorners bit field: bit i for corner i of the contract's order
+        self.bind(K)
+
+    def bind(self, kernel) -> None:
+        """Run on ``kernel``'s Bound (a module like safety_kernel: the tests' interpreted one)."""
+        self._k = kernel.Bound(None, None, self._ci, self._cf)
+        self._note = self._k.note_command
 
     @property
     def returnable(self) -> bool:
         """Every lost corner was lost by its own report and may come back when its drive restarts."""
-        return all(i in self._by_report and i not in self.kept for i in self.lost)
+        ci = self._ci
+        return not ci[L.C_LOST] & ~ci[L.C_BY_REPORT] & 15 and not ci[L.C_LOST] & ci[L.C_KEPT]
 
-    @property
-    def mask(self) -> int:
-        """LostCorners bit field: bit i for corner i of the contract's order."""
-        return sum(1 << i for i in self.lost)
+    def disagreeing(self, i: int) -> bool:
+        """Corner i's measured torque lies beyond DISAGREE_NM outside its command envelope (timed)."""
+        return not math.isnan(self._cf[L.G_SINCE + i])
 
     def note_command(self, torque) -> None:
-        self._commands.append(tuple(torque))
-        del self._commands[:-ENVELOPE_FRAMES]
+        t0, t1, t2, t3 = torque
+        self._note(t0, t1, t2, t3)
+
+    def lose(self, i: int, reason: str) -> None:
+        """Corner i lost for ``reason`` from outside the monitor (the study's oracles)."""
+        self._ci[L.C_LOST] |= 1 << i
+        self.lost[i] = reason
+        self.mask |= 1 << i
 
     def rearm(self) -> None:
+        K.rearm_corners(self._ci, self._cf)
         self.lost = {}
         self.derated = {}
         self.kept = set()
         self.silent = set()
-        self._by_report = {}
-        self._losses = {}
-        self._since = [None] * 4
-        self._excess = [0.0] * 4
-        self._short = [0.0] * 4
-        self._frozen = [0] * 4
+        self.mask = 0
 
     def lost_torques(self, measured) -> list:
         """What the lost corners give whatever we command [N m] x4 (zero elsewhere):
@@ -247,159 +305,182 @@ class CornerMonitor:
         """The per-corner torque limits [N m] with each derated corner's at what it still gives."""
         return tuple(min(lim, self.derated.get(i, lim)) for i, lim in enumerate(limits))
 
+    def inputs(self, faults, measured) -> None:
+        """A cycle's per-corner reports (Actuator_Health bits; None: not valid) and
+        measured torques [N m] (None: not valid) into the kernel's arrays."""
+        f0, f1, f2, f3 = faults if faults is not None else (0, 0, 0, 0)
+        m0, m1, m2, m3 = measured if measured is not None else (0.0, 0.0, 0.0, 0.0)
+        self._k.inputs(f0, f1, f2, f3, m0, m1, m2, m3)
+
     def update(self, t: float, faults, measured, measured_new: bool) -> list:
         """``faults``: the four corners' Actuator_Health bits (None: report not
         valid); ``measured``: the four measured torques [N m] (None: not valid);
         ``measured_new``: a new Actuator_Status frame arrived. Returns events."""
+        new = measured is not None and measured_new
+        if faults is not None or new:
+            self.inputs(faults, measured)
+        return self.events(t) if self._k.corners(t, faults is not None, new) else []
+
+    def events(self, t: float) -> list:
+        """The events of the kernel's last cycle (``ci[C_EV:]``), in the order
+        the checks ran (reports, then silence, then disagreement, corner by
+        corner), the views updated."""
+        ci, cf = self._ci, self._cf
+        codes = [int(ci[L.C_EV + i]) for i in range(4)]
         events = []
-        if faults is not None:
-            for i, bits in enumerate(faults):
-                if bits & ACTUATOR_FATAL:
-                    if i not in self.lost:
-                        events.append(self._lose_reported(t, i, bits))
-                    elif i in self._by_report:
-                        self._by_report[i] = None
-                elif i in self._by_report and i not in self.kept:
-                    events.extend(self._clear(t, i))
-        if measured is None or not measured_new or not self._commands:
-            return events
-        prev, self._last_meas = self._last_meas, tuple(measured)
-        if prev is not None:
-            self._frozen = [f + 1 if m == p and abs(m) < MEAS_FULL_SCALE - 0.05 else 0
-                            for f, m, p in zip(self._frozen, measured, prev)]
-            if min(self._frozen) < SILENT_FRAMES:
-                for i in range(4):
-                    if self._frozen[i] >= SILENT_FRAMES and i not in self.lost:
-                        self.silent.add(i)
-                        events.append(self._lose(t, i, f"stopped answering: measured torque frozen at "
-                                                       f"{measured[i]:.1f} N m for {self._frozen[i]} frames"))
-        frame, self._last_t = (t - self._last_t if self._last_t is not None else 0.0), t
-        judged = [self._outside(i, measured[i], faults[i] if faults is not None else 0) for i in range(4)]
-        if all(d > DISAGREE_NM for d, _ in judged):     # a suspect measurement, not four lost corners
-            self._since = [None] * 4
-            self._excess = [0.0] * 4
-            return events
-        for i, (d, short) in enumerate(judged):
-            if d <= DISAGREE_NM:
-                self._since[i], self._excess[i] = None, 0.0
-                continue
-            if self._since[i] is None:
-                self._since[i], self._excess[i], self._short[i] = t, 0.0, 0.0
-            else:
-                self._excess[i] += (d - DISAGREE_NM) * frame
-            if short:
-                self._short[i] = max(self._short[i], abs(measured[i]))
-            long_enough = t - self._since[i] >= DISAGREE_S
-            if i in self.lost or not (long_enough or (self._excess[i] >= DISAGREE_IMPULSE and not short)):
-                continue
-            lo, hi = min(c[i] for c in self._commands), max(c[i] for c in self._commands)
-            what = (f"measured {measured[i]:.0f} N m against commands {lo:.0f}..{hi:.0f} N m for "
-                    f"{1000 * (t - self._since[i]):.0f} ms ({self._excess[i]:.1f} N m s beyond {DISAGREE_NM:g} N m)")
-            if short:        # it still pushes our way, only less: it keeps its share at what it gives
-                self.derated[i] = min(self.derated.get(i, math.inf), self._short[i])
-                self._since[i], self._excess[i] = None, 0.0
-                events.append(Event(t, "warning", f"corner {CORNERS[i]} derated to {self.derated[i]:.0f} N m: "
-                                                  f"{what}; the others take the rest", "corner"))
-            else:
-                events.append(self._lose(t, i, what))
+        for phase in ((L.CE_REPORTED, L.CE_KEPT, L.CE_BACK), (L.CE_SILENT,), (L.CE_DERATED, L.CE_DISAGREE)):
+            for i in range(4):
+                code = codes[i]
+                if code not in phase:
+                    continue
+                if code == L.CE_BACK:
+                    self.lost.pop(i, None)
+                    self.silent.discard(i)
+                    events.append(Event(t, "info", f"corner {CORNERS[i]} back: its report clear for "
+                                                   f"{1000 * float(cf[L.G_EV_FOR + i]):.0f} ms (the drive "
+                                                   "restarted); the four-corner law again", "corner"))
+                    continue
+                if code in (L.CE_REPORTED, L.CE_KEPT):
+                    bits = int(ci[L.C_FAULTS + i])
+                    names = "/".join(n for n, b in _C.actuator_fault_bits.items() if bits & b & ACTUATOR_FATAL)
+                    n = int(ci[L.C_LOSSES + i])
+                    if code == L.CE_KEPT:
+                        self.kept.add(i)
+                        reason = (f"{names} reported, {n} times in {self.rearm_window:g} s: "
+                                  "kept out until a mode request")
+                    else:
+                        reason = (f"{names} reported (loss {n} of {self.rearm_losses} in "
+                                  f"{self.rearm_window:g} s before it is kept out)")
+                elif code == L.CE_SILENT:
+                    self.silent.add(i)
+                    reason = (f"stopped answering: measured torque frozen at {float(cf[L.G_MEAS + i]):.1f} N m "
+                              f"for {int(ci[L.C_FROZEN + i])} frames")
+                else:
+                    reason = (f"measured {float(cf[L.G_MEAS + i]):.0f} N m against commands "
+                              f"{float(cf[L.G_EV_LO + i]):.0f}..{float(cf[L.G_EV_HI + i]):.0f} N m for "
+                              f"{1000 * float(cf[L.G_EV_FOR + i]):.0f} ms ({float(cf[L.G_EV_EXCESS + i]):.1f} "
+                              f"N m s beyond {DISAGREE_NM:g} N m)")
+                    if code == L.CE_DERATED:
+                        self.derated[i] = float(cf[L.G_DERATED + i])
+                        events.append(Event(t, "warning", f"corner {CORNERS[i]} derated to {self.derated[i]:.0f} "
+                                                          f"N m: {reason}; the others take the rest", "corner"))
+                        continue
+                self.lost[i] = reason
+                events.append(Event(t, "error", f"corner {CORNERS[i]} lost: {reason}; the others run the "
+                                                "re-allocated law", "corner"))
+        self.mask = sum(1 << i for i in self.lost)
         return events
 
-    def _outside(self, i: int, meas: float, bits: int) -> tuple[float, bool]:
-        """(how far [N m] corner i's measured torque lies outside its command
-        envelope, overshoot in the command's direction not counted; whether it
-        is a derated corner's shortfall: short of the envelope in the command's
-        direction by at least ``DISAGREE_NM`` of torque given, or any shortfall
-        while the drive reports OVERTEMP)."""
-        if bits & TIMED_OUT:
-            return 0.0, False
-        cap = self.derated.get(i, math.inf)             # a derated corner is judged against what it gives
-        cmds = [min(cap, max(-cap, c[i])) for c in self._commands]
-        lo, hi = min(cmds), max(cmds)
-        if lo <= meas <= hi:
-            return 0.0, False
-        if (lo >= 0.0 and meas > hi) or (hi <= 0.0 and meas < lo):
-            return 0.0, False                            # overshoot in the command's direction
-        given = meas if lo > 0.0 else -meas if hi < 0.0 else -1.0     # torque our way, short of the envelope
-        short = given >= DISAGREE_NM or (given >= 0.0 and bool(bits & DERATING))
-        return max(meas - hi, lo - meas), short
 
-    def _lose_reported(self, t: float, i: int, bits: int) -> Event:
-        """Corner i lost by its own OVERCURRENT/SENSOR report: back when the report
-        has been clear for REARM_CLEAR_S, unless this is its ``rearm_losses``-th
-        such loss within ``rearm_window`` (never flap: then it stays lost)."""
-        names = "/".join(n for n, b in _C.actuator_fault_bits.items() if bits & b & ACTUATOR_FATAL)
-        times = [x for x in self._losses.get(i, ()) if x > t - self.rearm_window] + [t]
-        self._losses[i] = times
-        self._by_report[i] = None
-        if len(times) >= self.rearm_losses:
-            self.kept.add(i)
-            return self._lose(t, i, f"{names} reported, {len(times)} times in {self.rearm_window:g} s: "
-                                    "kept out until a mode request")
-        return self._lose(t, i, f"{names} reported (loss {len(times)} of {self.rearm_losses} in "
-                                f"{self.rearm_window:g} s before it is kept out)")
-
-    def _clear(self, t: float, i: int) -> list:
-        """Corner i's report is clear at ``t``: back in once clear for REARM_CLEAR_S."""
-        since = self._by_report[i]
-        if since is None:
-            self._by_report[i] = t
-            return []
-        if t - since < REARM_CLEAR_S:
-            return []
-        del self._by_report[i]
-        self.lost.pop(i, None)
-        self.silent.discard(i)
-        self._since[i], self._excess[i], self._frozen[i] = None, 0.0, 0
-        return [Event(t, "info", f"corner {CORNERS[i]} back: its report clear for {1000 * (t - since):.0f} ms "
-                                 "(the drive restarted); the four-corner law again", "corner")]
-
-    def _lose(self, t: float, i: int, reason: str) -> Event:
-        self.lost[i] = reason
-        return Event(t, "error", f"corner {CORNERS[i]} lost: {reason}; the others run the re-allocated law",
-                     "corner")
-
-
-@dataclass
 class Supervisor:
     """Built from the configuration (``from_config``: one set of defaults, the
-    configuration's); the fields say what each number is."""
+    configuration's); the attributes say what each number is."""
 
-    ramp_time: float                     # [s] full torque to zero (safety.ramp_time_s)
-    recovery_cycles: int                 # healthy cycles before a rung returns
-    overrun_limit_per_s: int
-    command_deadline: float              # [s] a cycle this long after the previous one is a late command
-    latch_trips: int
-    latch_window: float                  # [s]
-    requested: str = "OFF"
-    calibrated: bool = True              # a valid calibration: the feedforward modes, the virtual bar's
-                                         # facts and a lost corner's re-allocation
-    corners: CornerMonitor = field(default_factory=CornerMonitor)
-    state: State = State.INIT
-    scale: float = 0.0
-    rung: str | None = None              # the rung running (None: none, zero torque)
-    latched: dict = field(default_factory=dict)          # cause -> time it latched
-    _streak: dict = field(default_factory=dict)          # rung -> consecutive cycles it was available
-    _trips: dict = field(default_factory=dict)           # cause -> recent trip times
-    _last_crc: int = 0
-    _last_counter: int = 0
-    _last_range: dict = field(default_factory=dict)
-    _last_foreign: int = 0
-    _foreign_t: float = -math.inf        # time of the last foreign frame seen
-    _rejected: bool = False              # a mode request was refused since the last step
-    _pending: list = field(default_factory=list)
+    ramp_time = _Slot("_sf", L.F_RAMP)                   # [s] full torque to zero (safety.ramp_time_s)
+    recovery_cycles = _Slot("_si", L.I_RECOVERY, int)    # healthy cycles before a rung returns
+    overrun_limit_per_s = _Slot("_si", L.I_OVERRUN_LIMIT, int)
+    command_deadline = _Slot("_sf", L.F_DEADLINE)        # [s] a cycle this long after the previous one is late
+    latch_window = _Slot("_sf", L.F_LATCH_WINDOW)        # [s]
+    calibrated = _Slot("_si", L.I_CALIBRATED, bool)      # a valid calibration: the feedforward modes, the
+                                                         # virtual bar's facts and a lost corner's re-allocation
 
-    def __post_init__(self):
-        self.corners.rearm_losses, self.corners.rearm_window = self.latch_trips, self.latch_window
+    def __init__(self, ramp_time: float, recovery_cycles: int, overrun_limit_per_s: int, command_deadline: float,
+                 latch_trips: int, latch_window: float, requested: str = "OFF", calibrated: bool = True,
+                 corners: CornerMonitor | None = None, compiled: bool = False):
+        """``compiled``: the batch simulator's request for speed: numba's
+        compilation of the kernel where its Cython extension is not built (the
+        extension, where built, runs always)."""
+        self._si, self._sf = K.supervisor_arrays()
+        self._sv = memoryview(self._sf)          # its scalars as Python floats, cheaply
+        si = self._si
+        self.ramp_time, self.recovery_cycles, self.overrun_limit_per_s = ramp_time, recovery_cycles, overrun_limit_per_s
+        self.command_deadline, self.latch_trips, self.latch_window = command_deadline, latch_trips, latch_window
+        self.calibrated = calibrated
+        si[L.I_REQUESTED] = MODES.index(requested)
+        si[[L.I_ST_INIT, L.I_ST_ACTIVE, L.I_ST_DEGRADED, L.I_ST_SAFE, L.I_ST_FAULT]] = (
+            State.INIT, State.ACTIVE, State.DEGRADED, State.SAFE, State.FAULT)
+        si[L.I_STATE], si[L.I_OFF] = State.INIT, MODES.index("OFF")
+        for k, name in enumerate(("INPUT_RANGE", "CRC_ERROR", "COUNTER_ERROR", "FOREIGN_SENDER", "OVERRUN",
+                                  "ESTIMATOR", "ACTUATOR_FAULT", "TORQUE_INVALID", "CALIBRATION_INVALID",
+                                  "CAN_BUS_OFF", "CAN_ERROR_PASSIVE", "LATE_COMMAND", "LATCHED")):
+            si[L.I_F + k] = Fault[name]
+        si[L.I_F + L.K_DEGRADE] = DEGRADE_FAULTS
+        si[L.I_ACT_FATAL], si[L.I_ACT_DEGRADE] = ACTUATOR_FATAL, ACTUATOR_DEGRADE
+        for r, mode in enumerate(MODES):
+            si[L.I_NEEDS + r] = _mask(NEEDS[mode])
+            si[L.I_RUNG_CAL + r] = MODE_TABLE[mode].calibration
+            si[L.I_TIMING_SAFE + r] = mode in TIMING_SAFE_RUNGS
+            ladder = [MODES.index(x) for x in LADDER.get(mode, ())]
+            si[L.I_LADDER + L.N_RUNGS * r:L.I_LADDER + L.N_RUNGS * (r + 1)] = ladder + [-1] * (L.N_RUNGS - len(ladder))
+        self.corners = corners if corners is not None else CornerMonitor()
+        self.corners.rearm_losses, self.corners.rearm_window = latch_trips, latch_window
+        self._last_range = [0] * len(WATCHED)            # each watched message's range errors so far
+        self._rejected = False                           # a mode request was refused since the last step
+        self._pending: list = []
+        self._faults: dict = {}                       # faults -> Fault (IntFlag construction is slow)
+        self.bind(numba_kernel() or K if compiled else K)
+        self._refresh()
+
+    def bind(self, kernel) -> None:
+        """Run on ``kernel``'s Bound (a module like safety_kernel: the tests' interpreted one)."""
+        self.corners.bind(kernel)
+        self._k = kernel.Bound(self._si, self._sf, self.corners._ci, self.corners._cf)
+        self._supervise = self._k.supervise
 
     @classmethod
-    def from_config(cls, safety, period: float, calibrated: bool, requested: str = "OFF") -> Supervisor:
+    def from_config(cls, safety, period: float, calibrated: bool, requested: str = "OFF",
+                    compiled: bool = False) -> Supervisor:
         """From ``safety`` (``palsctl.config.SafetyConfig``) and the loop's
         ``period`` [s]: the late-command deadline is the actuators' command
         timeout less one period."""
         return cls(ramp_time=safety.ramp_time_s, recovery_cycles=safety.recovery_cycles,
                    overrun_limit_per_s=safety.overrun_limit_per_s,
                    command_deadline=safety.command_timeout_s - period, latch_trips=safety.latch_trips,
-                   latch_window=safety.latch_window_s, requested=requested, calibrated=calibrated)
+                   latch_window=safety.latch_window_s, requested=requested, calibrated=calibrated,
+                   compiled=compiled)
+
+    # --- views of the kernel's state ------------------------------------------------
+    @property
+    def latch_trips(self) -> int:
+        """Trips of one cause within ``latch_window`` that latch it out."""
+        return int(self._si[L.I_LATCH_TRIPS])
+
+    @latch_trips.setter
+    def latch_trips(self, n: int) -> None:
+        if not 1 <= n <= L.TIMES:
+            raise ValueError(f"latch_trips {n} outside 1..{L.TIMES}")
+        self._si[L.I_LATCH_TRIPS] = n
+
+    @property
+    def state(self) -> State:
+        return self._state
+
+    @property
+    def rung(self) -> str | None:
+        """The rung running (None: none, zero torque)."""
+        return self._rung
+
+    @property
+    def requested(self) -> str:
+        return MODES[self._si[L.I_REQUESTED]]
+
+    @property
+    def scale(self) -> float:
+        return self._sv[L.F_SCALE]
+
+    @property
+    def latched(self) -> dict:
+        """cause -> time [s] it latched."""
+        mask = int(self._si[L.I_LATCHED])
+        return {c: float(self._sf[L.F_LATCH_T + k]) for k, c in enumerate(CAUSES) if mask >> k & 1}
+
+    def _refresh(self) -> None:
+        """The cached state, rung and mode after the kernel (or a mode request) changed them."""
+        si = self._si
+        self._state = State(int(si[L.I_STATE]))
+        self._rung = None if si[L.I_RUNG] < 0 else MODES[int(si[L.I_RUNG])]
+        running = self._state in (State.ACTIVE, State.DEGRADED)
+        self._mode = self._rung if running else ("OFF" if self._state == State.FAULT else self.requested)
 
     # --- mode requests ------------------------------------------------------------
     def request_mode(self, mode: str, t: float, source: str = "config") -> bool:
@@ -411,13 +492,13 @@ class Supervisor:
         if MODE_TABLE[mode].calibration and not self.calibrated:
             return self._reject(t, f"mode request {mode} from {source} rejected: "
                                    "no valid calibration (PID and OFF are available)")
-        if self.state == State.FAULT and mode != "OFF":
+        if self._state == State.FAULT and mode != "OFF":
             return self._reject(t, f"mode request {mode} from {source} rejected: in FAULT, request OFF first")
-        if self.latched:
+        if self._si[L.I_LATCHED]:
             self._pending.append(Event(t, "info", f"latch re-armed by a mode request from {source}: "
                                                   + ", ".join(sorted(self.latched)), "latch"))
-            self.latched = {}
-            self._trips = {}
+            self._si[L.I_LATCHED] = 0
+            self._si[L.I_TRIPS:L.I_TRIPS + L.N_CAUSES] = 0
         if self.corners.lost or self.corners.derated:
             self._pending.append(Event(t, "info", f"lost and derated corners re-armed by a mode request from "
                                                   f"{source}: " + ", ".join(
@@ -425,13 +506,14 @@ class Supervisor:
                                                                                   *self.corners.derated})),
                                        "corner"))
             self.corners.rearm()
-        if mode == self.requested and self.state != State.FAULT:
+        if mode == self.requested and self._state != State.FAULT:
             return True
         self._pending.append(Event(t, "info", f"mode {self.requested} -> {mode} (requested by {source})", "mode"))
-        if self.state == State.FAULT and mode == "OFF":
+        if self._state == State.FAULT and mode == "OFF":
             self._to(State.INIT, t, "fault acknowledged by an OFF request")
-            self.rung = None
-        self.requested = mode
+            self._si[L.I_RUNG] = -1
+        self._si[L.I_REQUESTED] = MODES.index(mode)
+        self._refresh()
         return True
 
     def _reject(self, t: float, message: str) -> bool:
@@ -453,137 +535,86 @@ class Supervisor:
         ``corner_faults``, ``measured``, ``measured_new``: the corner health
         inputs (``CornerMonitor.update``; ``actuator_faults`` is their OR)."""
         faults = 0                                # Fault bits (an int inside the cycle; a Fault out)
-        lost = set()                              # rung needs that are not met this cycle
+        lost = 0                                  # the watched messages not valid (the kernel's cause bits)
         messages = health.messages
-        for name, fault in _WATCHED_BITS:
+        last = self._last_range
+        k = 0
+        for name, fault, bit in _WATCHED_BITS:
             m = messages.get(name)
-            if m is None or not m.valid:
+            if m is None:
                 faults |= fault
-                lost.add(name)
-            if m is not None:
-                if m.range_errors > self._last_range.get(name, 0):
-                    faults |= Fault.INPUT_RANGE
-                self._last_range[name] = m.range_errors
-        crc, counter = health.crc_errors, health.counter_errors
-        if crc > self._last_crc:
-            faults |= Fault.CRC_ERROR
-        if counter > self._last_counter:
-            faults |= Fault.COUNTER_ERROR
-        self._last_crc, self._last_counter = crc, counter
-        if foreign_frames > self._last_foreign:
-            if t - self._foreign_t > FOREIGN_HOLD:
-                self._pending.append(Event(t, "error", f"foreign sender of our IDs: {foreign_frames} frames so far "
-                                                       "that this controller did not send", "foreign_sender"))
-            self._foreign_t = t
-        self._last_foreign = foreign_frames
-        if t - self._foreign_t <= FOREIGN_HOLD:
-            faults |= Fault.FOREIGN_SENDER
-        if overruns_last_s > self.overrun_limit_per_s:
-            faults |= Fault.OVERRUN
-        if not estimator_ok:
-            faults |= Fault.ESTIMATOR
-            lost.add(ESTIMATOR)
-        if corner_faults is None and actuator_faults & ACTUATOR_FATAL:
-            corner_faults = (actuator_faults,) * 4        # no per-corner report: every corner has it
-        self._pending.extend(self.corners.update(t, corner_faults, measured, measured_new))
-        n_lost = len(self.corners.lost)
-        if n_lost:
-            faults |= Fault.ACTUATOR_FAULT
-        fatal = n_lost > 4 - MIN_CORNERS or (n_lost and not self.calibrated)
-        awaiting = fatal and self.corners.returnable      # zero torque until their drives restart, not FAULT
-        fatal = fatal and not awaiting
-        if not torque_valid:
-            faults |= Fault.TORQUE_INVALID
-        if not self.calibrated:
-            faults |= Fault.CALIBRATION_INVALID
+                lost |= bit
+            else:
+                if not m.valid:
+                    faults |= fault
+                    lost |= bit
+                r = m.range_errors
+                if r > last[k]:
+                    faults |= _INPUT_RANGE
+                last[k] = r
+            k += 1
         if self._rejected:
-            faults |= Fault.MODE_REJECTED
+            faults |= _MODE_REJECTED
             self._rejected = False
-        if not inputs_valid:
-            faults |= Fault.INPUT_RANGE
-        if can_state == CAN_BUS_OFF:
-            faults |= Fault.CAN_BUS_OFF
-        elif can_state == CAN_PASSIVE:
-            faults |= Fault.CAN_ERROR_PASSIVE
-        late = dt > self.command_deadline
-        if late:
-            faults |= Fault.LATE_COMMAND
-            lost.add(LATE)
-        # nothing runs: a torque the gate had to zero, a believed input non-finite, a bus we are not on
-        nothing = not torque_valid or not inputs_valid or can_state == CAN_BUS_OFF or awaiting
-        self._choose_rung(t, lost, nothing)
-        if self.latched:
-            faults |= Fault.LATCHED
-        degrade = (bool(actuator_faults & ACTUATOR_DEGRADE) or bool(faults & DEGRADE_FAULTS) or n_lost
-                   or bool(self.corners.derated))
+        flags = ((L.IN_VALID if inputs_valid else 0) | (L.IN_ESTIMATOR_OK if estimator_ok else 0)
+                 | (L.IN_TORQUE_VALID if torque_valid else 0))
+        if can_state in _CAN_FLAGS:
+            flags |= _CAN_FLAGS[can_state]
+        new = measured is not None and measured_new
+        if corner_faults is not None:
+            flags |= L.IN_FAULTS
+        if new:
+            flags |= L.IN_MEASURED | L.IN_MEASURED_NEW
+        if corner_faults is not None or new:
+            self.corners.inputs(corner_faults, measured)
+        r = int(self._supervise(t, dt, lost, faults, health.crc_errors, health.counter_errors, foreign_frames,
+                                overruns_last_s, actuator_faults, flags))
+        faults, ev = r & _LOW32, r >> 32
+        events = self._events(ev, t, faults, inputs_valid, foreign_frames) if ev or self._pending else ()
+        fault = self._faults.get(faults)
+        if fault is None:
+            fault = self._faults[faults] = Fault(faults)
+        return Decision(self._state, self._mode, self._sv[L.F_SCALE], fault, events)
 
-        if fatal and self.state != State.FAULT:
-            self._to(State.FAULT, t, "corners lost: " + "; ".join(f"{CORNERS[i]} {r}"
-                                                                   for i, r in sorted(self.corners.lost.items()))
-                     + ("" if self.calibrated else " (no calibration to re-allocate through)"))
-        elif self.state == State.FAULT:
-            pass
-        elif self.rung is None:
-            if self.state in (State.ACTIVE, State.DEGRADED):
+    def _events(self, ev: int, t: float, faults: int, inputs_valid: bool, foreign_frames: int) -> tuple:
+        """The cycle's events, in the order the old checks ran, from what the kernel changed (``ev``)."""
+        si, pending = self._si, self._pending
+        if ev & L.EV_FOREIGN:
+            pending.append(Event(t, "error", f"foreign sender of our IDs: {foreign_frames} frames so far "
+                                             "that this controller did not send", "foreign_sender"))
+        if ev & L.EV_CORNER:
+            pending.extend(self.corners.events(t))
+        if ev & L.EV_LATCH:
+            new = int(si[L.I_NEW_LATCHED])
+            for cause in sorted(_causes(new)):
+                n = int(si[L.I_TRIPS + CAUSES.index(cause)])
+                pending.append(Event(t, "warning", f"latched out: {cause} tripped {n} times in "
+                                                   f"{self.latch_window:g} s; a mode request re-arms it", "latch"))
+        if ev & L.EV_CHANGED:
+            self._refresh()
+        if ev & L.EV_RUNG:
+            old, best = MODES[si[L.I_PREV_RUNG]], self._rung
+            if si[L.I_WORSE]:
+                why = f": {', '.join(sorted(NEEDS[old] & _causes(int(si[L.I_OUT]))))} lost"
+            else:
+                why = f": {int(si[L.I_STREAK + MODES.index(best)])} healthy cycles"
+            pending.append(Event(t, "warning" if si[L.I_WORSE] else "info", f"rung {old} -> {best}{why}",
+                                 "transition"))
+        if ev & L.EV_STATE:
+            state = self._state
+            if state == State.FAULT:
+                reason = ("corners lost: " + "; ".join(f"{CORNERS[i]} {r}" for i, r in sorted(self.corners.lost.items()))
+                          + ("" if self.calibrated else " (no calibration to re-allocate through)"))
+            elif state == State.SAFE:
                 why = (fault_names(faults & ~Fault.LATCHED) + ([] if inputs_valid else ["non-finite input"])
                        + ([f"corners {', '.join(CORNERS[i] for i in sorted(self.corners.lost))} awaiting "
-                           "their drives' restart"] if awaiting else []))
-                self._to(State.SAFE, t, "no rung left: " + ", ".join(why))
-        else:
-            target = State.ACTIVE if self.rung == self.requested and not degrade else State.DEGRADED
-            if self.state != target:
-                self._to(target, t, self._why(faults, target))
-
-        running = self.state in (State.ACTIVE, State.DEGRADED)
-        mode = self.rung if running else ("OFF" if self.state == State.FAULT else self.requested)
-        target_scale = 1.0 if running and mode != "OFF" else 0.0
-        step = dt / self.ramp_time
-        if self.scale < target_scale:
-            self.scale = min(target_scale, self.scale + step)
-        else:
-            self.scale = max(target_scale, self.scale - step)
-        events, self._pending = tuple(self._pending), []
-        return Decision(self.state, mode, self.scale, Fault(faults), events)
-
-    def _choose_rung(self, t: float, lost: set, nothing: bool) -> None:
-        """The ladder: the best rung of the requested mode's whose needs are met
-        (and not latched out); up only after ``recovery_cycles`` of health."""
-        chain = LADDER[self.requested]
-        if not self.calibrated:               # the rungs that need a calibration's facts (the virtual bar)
-            chain = tuple(r for r in chain if not MODE_TABLE[r].calibration)
-        if LATE in self.latched:              # late commands no longer drop it: the chain is what copes
-            chain = tuple(r for r in chain if r in TIMING_SAFE_RUNGS or r == "OFF")
-            lost.discard(LATE)
-        out = lost | (set(self.latched) - {LATE})
-        usable = {r for r in NEEDS if not nothing and LATE not in out and out.isdisjoint(NEEDS[r])}
-        for r in NEEDS:                          # every rung's health, so a mode request finds it
-            self._streak[r] = self._streak.get(r, 0) + 1 if r in usable else 0
-        available = [r for r in chain if r in usable]
-        cur = self.rung
-        if cur is not None and cur not in chain:     # the requested mode changed: no trip
-            cur = None
-        elif cur is not None and cur not in available:
-            causes = sorted((NEEDS[cur] | {LATE}) & out) if not nothing else []
-            self._trip(t, causes)
-            cur = None
-        best = next((r for r in chain if r in available
-                     and (r == cur or self._streak[r] >= self.recovery_cycles)), None)
-        if best != self.rung and self.rung in chain and best is not None:
-            level = "warning" if chain.index(best) > chain.index(self.rung) else "info"
-            self._pending.append(Event(t, level, f"rung {self.rung} -> {best}"
-                                       + (f": {', '.join(sorted(NEEDS[self.rung] & out))} lost" if level == "warning"
-                                          else f": {self._streak[best]} healthy cycles"), "transition"))
-        self.rung = best
-
-    def _trip(self, t: float, causes) -> None:
-        for cause in causes:
-            times = [x for x in self._trips.get(cause, ()) if x > t - self.latch_window] + [t]
-            self._trips[cause] = times
-            if len(times) >= self.latch_trips and cause not in self.latched:
-                self.latched[cause] = t
-                self._pending.append(Event(t, "warning", f"latched out: {cause} tripped {len(times)} times in "
-                                                         f"{self.latch_window:g} s; a mode request re-arms it",
-                                           "latch"))
+                           "their drives' restart"] if si[L.I_AWAITING] else []))
+                reason = "no rung left: " + ", ".join(why)
+            else:
+                reason = self._why(faults, state)
+            self._event_to(State(si[L.I_PREV_STATE]), state, t, reason)
+        events, self._pending = tuple(pending), []
+        return events
 
     def _why(self, faults: int, target: State) -> str:
         if target == State.ACTIVE:
@@ -594,9 +625,13 @@ class Supervisor:
             return f"{self.rung} on corners " + ", ".join(CORNERS[i] for i in range(4) if i not in self.corners.lost)
         return ", ".join(fault_names(faults & DEGRADE_FAULTS)) or "actuator derating/timeout"
 
-    def _to(self, state: State, t: float, reason: str) -> None:
-        if state != self.state:
-            level = "error" if state in (State.SAFE, State.FAULT) else "info"
-            self._pending.append(Event(t, level, f"state {self.state.name} -> {state.name}: {reason}"))
-            self.state = state
+    def _event_to(self, old: State, state: State, t: float, reason: str) -> None:
+        level = "error" if state in (State.SAFE, State.FAULT) else "info"
+        self._pending.append(Event(t, level, f"state {old.name} -> {state.name}: {reason}"))
 
+    def _to(self, state: State, t: float, reason: str) -> None:
+        """A state change from Python (a mode request), with its event."""
+        if state != self._state:
+            self._event_to(self._state, state, t, reason)
+            self._si[L.I_STATE] = state
+            self._refresh()

@@ -173,8 +173,9 @@ class InputReader:
 class ControlStep:
     def __init__(self, config: Config, calibration: Calibration | None, contract: Contract | None = None,
                  compiled: bool = False, gains: dict | None = None):
-        """``compiled``: the estimator's numeric kernels through numba when it is
-        installed (the batch simulator; the daemon runs them interpreted).
+        """``compiled``: the estimator's and the supervisor's numeric kernels
+        through numba when it is installed and the wheel's Cython extensions are
+        not built (the batch simulator; the daemon runs the extensions).
         ``gains``: a gain set (``palsctl.control.gains``) replacing the
         configuration's -- the study's comparisons of gain sets, e.g. the paper's
         Table II or per-axis D filters that the configuration file cannot name."""
@@ -196,7 +197,8 @@ class ControlStep:
         # step): the rate limit, the virtual bar's own on its rung
         self._max_step = {rung: self.limits.rate * self.period for rung in c.modes}
         self._max_step["VIRTUAL_ARB"] = config.control.virtual_arb_rate_nm_per_s * self.period
-        self.supervisor = Supervisor.from_config(s, self.period, calibrated=calibration is not None)
+        self.supervisor = Supervisor.from_config(s, self.period, calibrated=calibration is not None,
+                                                 compiled=compiled)
         self.facts = calibration.facts if calibration is not None else None
         self.supervisor.request_mode(config.control.mode, 0.0, "configuration")
         self._law_key = ("OFF", 0)            # (rung, lost corners): a change crossfades

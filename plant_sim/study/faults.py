@@ -131,14 +131,14 @@ class _Watched:
         step = self.c.step
         mon = step.supervisor.corners
         if self.oracle and t >= ONSET and self.corner not in mon.lost and (
-                self.oracle == "onset" or mon._since[self.corner] is not None):
-            mon.lost[self.corner] = f"known at the {self.oracle} (oracle)"
+                self.oracle == "onset" or mon.disagreeing(self.corner)):
+            mon.lose(self.corner, f"known at the {self.oracle} (oracle)")
         q = self.c.update(m, t)
         lost = step.supervisor.corners.lost
         for i, lim in step.supervisor.corners.derated.items():
             self.derated.setdefault(i, (t, lim))
         if self.off_at is None and self.corner is not None and t >= ONSET \
-                and step.supervisor.corners._since[self.corner] is not None:
+                and step.supervisor.corners.disagreeing(self.corner):
             self.off_at = t
         if lost and self.lost_at is None:
             self.lost_at, self.lost = t, dict(lost)

@@ -1,0 +1,136 @@
+"""The safety supervisor's cycle before and after its arithmetic became a kernel
+(issue 19 item 2), side by side in one run. Prints medians; asserts nothing.
+
+  .venv/bin/python benchmarks/supervisor_speed.py [--cycles 20000] [--repeats 5]
+
+Two recorded input sequences, replayed through both supervisors:
+1. the daemon's steady cycle (daemon_speed.py's: FF_PID, the Kalman source, a
+   steady left turn on the scripted peer's bus, every message healthy): the
+   arguments of every ``Supervisor.step`` call and the command noted after it;
+2. tests/test_safety_kernel.py's random scenario (stale messages, stalls,
+   corner faults, derating, latches, mode requests), where events are built.
+"before": the object code as it was (tests/safety_oracle.py); "after":
+palsctl.safety on its kernel (the Cython extension when built, else the
+interpreted source: the line says which). Each repeat times both, interleaved;
+the figure is the median over repeats of each repeat's per-call median, for
+``step`` alone and for ``step`` + ``CornerMonitor.note_command`` (what the
+control step calls per cycle).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+import can  # noqa: E402
+
+import safety_oracle  # noqa: E402
+import test_safety_kernel  # noqa: E402
+from helpers import ScriptedPlant, make_node, measurements  # noqa: E402
+from palsctl import safety, safety_kernel  # noqa: E402
+from palsctl.config import Config, parse  # noqa: E402
+from palsctl.control.feedforward import default_calibration_path, load_calibration  # noqa: E402
+from palsctl.telemetry.sink import QueueSink  # noqa: E402
+
+
+def steady(cycles: int) -> list:
+    """(step's kwargs, the command noted after it) of the daemon's cycle, recorded."""
+    cfg = parse({"bus": {"channel": "sup-speed"}, "control": {"mode": "FF_PID", "accel_source": "kalman"}})
+    a, b = can.Bus(interface="virtual", channel="sup-speed"), can.Bus(interface="virtual", channel="sup-speed")
+    sink = QueueSink(256)
+    node = make_node(cfg, a, sink, load_calibration(default_calibration_path(), "pals-suv"))
+    plant = ScriptedPlant(b)
+    m = measurements(roll=0.02, steering_wheel_angle=math.radians(25.0), vehicle_speed=25.0,
+                     accel_y=4.0, yaw_rate=4.0 / 25.0)
+    sup = node.supervisor
+    calls = []
+    names = ("t", "dt", "health", "inputs_valid", "actuator_faults", "overruns_last_s", "estimator_ok",
+             "torque_valid", "can_state", "foreign_frames", "corner_faults", "measured", "measured_new")
+    real_step, real_note = sup.step, sup.corners.note_command
+
+    def step(*args, **kw):
+        calls.append([dict(zip(names, args), **kw), None])
+        return real_step(*args, **kw)
+
+    def note(torque):
+        calls[-1][1] = tuple(torque)
+        real_note(torque)
+
+    sup.step, sup.corners.note_command = step, note
+    period = cfg.loop.period
+    for k in range(cycles):
+        plant.send(m)
+        node.drain(k * period)
+        node.cycle(k * period, period)
+        if k % 64 == 0:
+            sink.take(0.0)
+            while b.recv(timeout=0.0) is not None:
+                pass
+    assert node.decision.mode == "FF_PID", node.decision
+    a.shutdown()
+    b.shutdown()
+    return [("step", kw, cmd) for kw, cmd in calls]
+
+
+def replay(module, seq, requested: str, cfg: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Per-cycle time [us] of ``step`` alone and of ``step`` + ``note_command``."""
+    sup = module.Supervisor.from_config(replace(Config().safety, **cfg), Config().loop.period, True, requested)
+    note = sup.corners.note_command
+    clock = time.perf_counter_ns
+    t_step, t_all = [], []
+    for kind, a, b in seq:
+        if kind == "request":
+            sup.request_mode(a, b, "bench")
+            continue
+        t0 = clock()
+        sup.step(**a)
+        t1 = clock()
+        note(b)
+        t2 = clock()
+        t_step.append(t1 - t0)
+        t_all.append(t2 - t0)
+    return np.array(t_step) / 1000, np.array(t_all) / 1000
+
+
+def compare(title: str, seq, requested: str, repeats: int, cfg: dict | None = None) -> None:
+    cfg = cfg or {}
+    res = {"before": ([], []), "after": ([], [])}
+    for _ in range(repeats):
+        for name, module in (("before", safety_oracle), ("after", safety)):
+            st, al = replay(module, seq, requested, cfg)
+            skip = len(st) // 20                              # the warm-up
+            res[name][0].append(np.median(st[skip:]))
+            res[name][1].append(np.median(al[skip:]))
+    b, a = (np.median(res["before"][0]), np.median(res["before"][1])), (np.median(res["after"][0]),
+                                                                         np.median(res["after"][1]))
+    print(f"{title} ({len(seq)} cycles, {repeats} interleaved repeats): step {b[0]:.2f} -> {a[0]:.2f} us "
+          f"({b[0] / a[0]:.1f}x); step + note_command {b[1]:.2f} -> {a[1]:.2f} us ({b[1] / a[1]:.1f}x)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--cycles", type=int, default=20000)
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    built = not safety_kernel.__file__.endswith(".py")
+    print(f"safety kernel: {Path(safety_kernel.__file__).name} "
+          f"({'compiled by Cython' if built else 'interpreted: not built'}); "
+          f"load average {os.getloadavg()[0]:.1f}")
+    compare("daemon's steady cycle (FF_PID, Kalman)", steady(args.cycles), "FF_PID", args.repeats)
+    seq = list(test_safety_kernel.scenario(1, args.cycles))
+    compare("random faults scenario (PID requested)", seq, "PID", args.repeats,
+            dict(recovery_cycles=5, latch_trips=3, latch_window_s=1.0))
+    print(f"load average {os.getloadavg()[0]:.1f} after")
+
+
+if __name__ == "__main__":
+    main()
