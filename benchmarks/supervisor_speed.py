@@ -3,7 +3,10 @@
 
   .venv/bin/python benchmarks/supervisor_speed.py [--cycles 20000] [--repeats 5]
 
-Two recorded input sequences, replayed through both supervisors:
+0. inside the daemon's cycle (daemon_speed.py's: FF_PID, the Kalman source, a
+   steady left turn on the scripted peer's bus), ``Supervisor.step`` timed by
+   a wrapper, the node running the old supervisor ("before") or the new;
+then two recorded input sequences, replayed through both supervisors:
 1. the daemon's steady cycle (daemon_speed.py's: FF_PID, the Kalman source, a
    steady left turn on the scripted peer's bus, every message healthy): the
    arguments of every ``Supervisor.step`` call and the command noted after it;
@@ -81,6 +84,46 @@ def steady(cycles: int) -> list:
     return [("step", kw, cmd) for kw, cmd in calls]
 
 
+def live(module, cycles: int, channel: str) -> float:
+    """Median time [us] of ``Supervisor.step`` inside the daemon's cycle (daemon_speed.py's, as in
+    ``steady``), the node's supervisor built from ``module`` (the old code swapped in for "before"):
+    its caches as cold as the rest of the cycle leaves them."""
+    cfg = parse({"bus": {"channel": channel}, "control": {"mode": "FF_PID", "accel_source": "kalman"}})
+    a, b = can.Bus(interface="virtual", channel=channel), can.Bus(interface="virtual", channel=channel)
+    sink = QueueSink(256)
+    node = make_node(cfg, a, sink, load_calibration(default_calibration_path(), "pals-suv"))
+    old = node.step.supervisor
+    sup = module.Supervisor.from_config(cfg.safety, cfg.loop.period, True)
+    sup.request_mode(old.requested, 0.0, "configuration")
+    node.step.supervisor = sup
+    plant = ScriptedPlant(b)
+    m = measurements(roll=0.02, steering_wheel_angle=math.radians(25.0), vehicle_speed=25.0,
+                     accel_y=4.0, yaw_rate=4.0 / 25.0)
+    times = []
+    real_step, clock = sup.step, time.perf_counter_ns
+
+    def step(*args, **kw):
+        t0 = clock()
+        d = real_step(*args, **kw)
+        times.append(clock() - t0)
+        return d
+
+    sup.step = step
+    period = cfg.loop.period
+    for k in range(cycles):
+        plant.send(m)
+        node.drain(k * period)
+        node.cycle(k * period, period)
+        if k % 64 == 0:
+            sink.take(0.0)
+            while b.recv(timeout=0.0) is not None:
+                pass
+    assert node.decision.mode == "FF_PID", node.decision
+    a.shutdown()
+    b.shutdown()
+    return float(np.median(np.array(times[cycles // 10:]) / 1000))
+
+
 def replay(module, seq, requested: str, cfg: dict) -> tuple[np.ndarray, np.ndarray]:
     """Per-cycle time [us] of ``step`` alone and of ``step`` + ``note_command``."""
     sup = module.Supervisor.from_config(replace(Config().safety, **cfg), Config().loop.period, True, requested)
@@ -125,7 +168,14 @@ def main() -> None:
     print(f"safety kernel: {Path(safety_kernel.__file__).name} "
           f"({'compiled by Cython' if built else 'interpreted: not built'}); "
           f"load average {os.getloadavg()[0]:.1f}")
-    compare("daemon's steady cycle (FF_PID, Kalman)", steady(args.cycles), "FF_PID", args.repeats)
+    res = {"before": [], "after": []}
+    for k in range(args.repeats):
+        for name, module in (("before", safety_oracle), ("after", safety)):
+            res[name].append(live(module, args.cycles // 2, f"sup-live-{name}-{k}"))
+    b, a = np.median(res["before"]), np.median(res["after"])
+    print(f"inside the daemon's cycle (FF_PID, Kalman; {args.cycles // 2} cycles, {args.repeats} interleaved "
+          f"repeats, timed by a wrapper): step {b:.2f} -> {a:.2f} us ({b / a:.1f}x)")
+    compare("daemon's steady cycle replayed (FF_PID, Kalman)", steady(args.cycles), "FF_PID", args.repeats)
     seq = list(test_safety_kernel.scenario(1, args.cycles))
     compare("random faults scenario (PID requested)", seq, "PID", args.repeats,
             dict(recovery_cycles=5, latch_trips=3, latch_window_s=1.0))

@@ -110,8 +110,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cache
 from enum import IntEnum, IntFlag
+from functools import cache
 from typing import NamedTuple
 
 from . import safety_kernel as K, safety_layout as L
@@ -160,6 +160,8 @@ if (len(CAUSES) != L.N_CAUSES or CAUSES.index(ESTIMATOR) != L.B_ESTIMATOR or CAU
         or len(MODES) != L.N_RUNGS or max(_C.fault_bits.values()) >= 1 << 32):
     raise ImportError("palsctl.safety_kernel's layout does not match the contract's messages, modes or faults")
 _WATCHED_BITS = tuple((message, int(Fault[name]), 1 << k) for k, (message, name) in enumerate(WATCHED.items()))
+_WATCHED = {message: (k, fault, bit) for k, (message, fault, bit) in enumerate(_WATCHED_BITS)}
+_ALL_WATCHED = (1 << len(WATCHED)) - 1
 _INPUT_RANGE, _MODE_REJECTED = int(Fault.INPUT_RANGE), int(Fault.MODE_REJECTED)
 _CAN_FLAGS = {CAN_PASSIVE: L.IN_CAN_PASSIVE, CAN_BUS_OFF: L.IN_CAN_BUS_OFF}
 _LOW32 = (1 << 32) - 1
@@ -171,10 +173,12 @@ def fault_names(faults: int) -> list[str]:
 
 
 def _causes(mask: int) -> set:
+    """The cause names of the kernel's cause bits ``mask``."""
     return {c for k, c in enumerate(CAUSES) if mask >> k & 1}
 
 
 def _mask(causes) -> int:
+    """The kernel's cause bits of the names ``causes`` (needs that are no cause, never lost, left out)."""
     return sum(1 << CAUSES.index(c) for c in causes if c in CAUSES)
 
 
@@ -536,15 +540,16 @@ class Supervisor:
         inputs (``CornerMonitor.update``; ``actuator_faults`` is their OR)."""
         faults = 0                                # Fault bits (an int inside the cycle; a Fault out)
         lost = 0                                  # the watched messages not valid (the kernel's cause bits)
-        messages = health.messages
+        found = 0                                 # ... and in the report
+        crc = counter = 0                         # the report's error counts (Health's totals, in the one pass)
         last = self._last_range
-        k = 0
-        for name, fault, bit in _WATCHED_BITS:
-            m = messages.get(name)
-            if m is None:
-                faults |= fault
-                lost |= bit
-            else:
+        for name, m in health.messages.items():
+            crc += m.crc_errors
+            counter += m.counter_errors
+            watched = _WATCHED.get(name)
+            if watched is not None:
+                k, fault, bit = watched
+                found |= bit
                 if not m.valid:
                     faults |= fault
                     lost |= bit
@@ -552,7 +557,11 @@ class Supervisor:
                 if r > last[k]:
                     faults |= _INPUT_RANGE
                 last[k] = r
-            k += 1
+        if found != _ALL_WATCHED:                 # deny by default: missing from the report is invalid
+            for name, fault, bit in _WATCHED_BITS:
+                if not found & bit:
+                    faults |= fault
+                    lost |= bit
         if self._rejected:
             faults |= _MODE_REJECTED
             self._rejected = False
@@ -567,8 +576,8 @@ class Supervisor:
             flags |= L.IN_MEASURED | L.IN_MEASURED_NEW
         if corner_faults is not None or new:
             self.corners.inputs(corner_faults, measured)
-        r = int(self._supervise(t, dt, lost, faults, health.crc_errors, health.counter_errors, foreign_frames,
-                                overruns_last_s, actuator_faults, flags))
+        r = int(self._supervise(t, dt, lost, faults, crc, counter, foreign_frames, overruns_last_s, actuator_faults,
+                                flags))
         faults, ev = r & _LOW32, r >> 32
         events = self._events(ev, t, faults, inputs_valid, foreign_frames) if ev or self._pending else ()
         fault = self._faults.get(faults)
