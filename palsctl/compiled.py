@@ -26,7 +26,8 @@ def compiled(fn, helpers: tuple = ()):
     """numba's ``njit`` of ``fn`` (cached on disk, NumPy's floating-point error
     semantics: NaN and infinity propagate, nothing raises), or ``fn`` without numba.
     ``helpers``: the module-level functions ``fn`` calls, compiled with it (numba
-    cannot call an interpreted function); ``fn``'s own module is left as it is."""
+    cannot call an interpreted function), callees first: each helper may call
+    those before it; ``fn``'s own module is left as it is."""
     if not isinstance(fn, types.FunctionType):      # compiled ahead of time (the wheel's Cython extension)
         return fn
     try:
@@ -34,6 +35,6 @@ def compiled(fn, helpers: tuple = ()):
     except ImportError:
         return fn
     if helpers:
-        namespace = dict(fn.__globals__, **{h.__name__: compiled(h) for h in helpers})
+        namespace = dict(fn.__globals__, **{h.__name__: compiled(h, helpers[:k]) for k, h in enumerate(helpers)})
         fn = types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__, fn.__closure__)
     return njit(cache=True, error_model="numpy")(fn)

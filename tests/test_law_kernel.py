@@ -3,7 +3,8 @@ against the same source interpreted, and the classes around them against the
 object code they replaced (tests/law_oracle.py).
 
 The compiled kernels are the wheel's Cython extension (present after ``pip
-install`` or ``setup.py build_ext --inplace``); each is held to the interpreted
+install`` or ``setup.py build_ext --inplace``) and numba's compilation of the
+same functions (``NUMBA_HELPERS``); each is held to the interpreted
 source to 1e-9 over random parameter sets (both feedforward models, the PID's
 gains) and random input sequences chained over cycles: saturation flags on
 and off, non-finite accelerations, ride heights and proposals, scales beyond
@@ -15,6 +16,7 @@ import importlib.machinery
 import importlib.util
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -45,7 +47,25 @@ def interpreted_kernel():
 
 K = interpreted_kernel()
 COMPILED = not law_kernel.__spec__.origin.endswith(".py")
-needs_extension = pytest.mark.skipif(not COMPILED, reason="law_kernel's extension is not built here")
+
+
+def compiled_kernels():
+    """(name, kernels) of each compilation available here: the extension where built, and numba's
+    compilation of the source's functions (what a simulation loop compiled whole would call)."""
+    out = [("cython", law_kernel)] if COMPILED else []
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return out
+    from palsctl.compiled import compiled
+    fns = {name: compiled(getattr(K, name), K.NUMBA_HELPERS) for name in ("feedforward_pid", "bar", "gate", "crossfade")}
+    out.append(("numba", SimpleNamespace(**fns, state=K.state, inputs_outputs=K.inputs_outputs,
+                                         gate_array=K.gate_array)))
+    return out
+
+
+KERNELS = compiled_kernels()
+needs_compiled = pytest.mark.skipif(not KERNELS, reason="no compiled kernel here (no extension built, no numba)")
 
 
 def _params(kernel, rng, model):
@@ -117,7 +137,7 @@ def _close(got, ref):
         return bool(np.all(same | (np.abs(got - ref) / scale < 1e-9)))
 
 
-@needs_extension
+@needs_compiled
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1), model=st.sampled_from([0, 1, 2]), cycles=st.integers(1, 40),
        specials=st.lists(st.integers(0, 30), min_size=40, max_size=40))
@@ -128,11 +148,11 @@ def test_compiled_laws_match_the_interpreted_source(seed, model, cycles, special
     dts = rng.choice([0.002, 0.002, 0.002, 0.004, 0.01], cycles)     # the nominal period, late ones, a stall's
     with np.errstate(all="ignore"):          # the interpreted source on numpy scalars: NaN warns
         ref = _run_laws(K, p, inputs, dts)
-    got = _run_laws(law_kernel, p, inputs, dts)
-    assert _close(got, ref)
+    for name, kernel in KERNELS:
+        assert _close(_run_laws(kernel, p, inputs, dts), ref), name
 
 
-@needs_extension
+@needs_compiled
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), cycles=st.integers(1, 40),
        scales=st.lists(st.sampled_from([0.0, 0.3, 1.0, 1.0, 1.0, 1.2, -0.1, NAN]), min_size=40, max_size=40),
@@ -149,8 +169,8 @@ def test_compiled_gate_matches_the_interpreted_source(seed, cycles, scales, bad)
         plan.append((w, tuple(new), tuple(rng.normal(0.0, 200.0, 4)), scales[k], float(rng.uniform(0.0, 40.0))))
     with np.errstate(all="ignore"):
         ref = _run_gate(K, limits, plan)
-    got = _run_gate(law_kernel, limits, plan)
-    assert _close(got, ref)
+    for name, kernel in KERNELS:
+        assert _close(_run_gate(kernel, limits, plan), ref), name
 
 
 class GivenAccelerations:

@@ -13,11 +13,11 @@ cdef Py_ssize_t OUT_TOTAL, OUT_FF, OUT_PID
 cdef Py_ssize_t G_PROPOSED, G_LIMIT, G_LAST, G_SAT
 cdef double NO_MODEL, FITTED, STEADY_STATE, TWO_PI, MAX_FLOAT
 
-cdef bint finite(double v) noexcept
+cpdef bint finite(double v) noexcept
 
 cpdef double leverage(double beta0, double beta1, double beta2, double s) noexcept
 
-cdef double beta(double[::1] p, double s) noexcept
+cpdef double beta(double[::1] p, double s) noexcept
 
 @cython.locals(a_pitch=double, a_roll=double, saturated=bint, blocked=bint, i=Py_ssize_t, loop=Py_ssize_t,
                axis=Py_ssize_t, g=Py_ssize_t, signs=Py_ssize_t, angle=double, push=double, u=double)

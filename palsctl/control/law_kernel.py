@@ -5,9 +5,12 @@ preallocated float64 arrays, written in place -- no allocation per cycle.
 One source, three ways to run it, as ``palsctl.estimation.kalman_kernel``:
 compiled ahead of time by Cython at wheel build (the types in
 ``law_kernel.pxd``; the extension shadows this file on import: the daemon's
-path), compiled by numba (``palsctl.compiled``) for the batch where the
-extension is not built, or interpreted as written -- the reference that
-tests/test_law_kernel.py holds the compiled ones to.
+and, where built, the batch's path), interpreted as written -- the reference
+that tests/test_law_kernel.py holds the compiled ones to, ~4x slower than the
+object code it replaced (numpy scalar indexing) -- or, the functions above the
+bindings, by numba (``palsctl.compiled(fn, NUMBA_HELPERS)``: a simulation loop
+compiled whole can call them; the bindings themselves are Cython's or
+interpreted).
 
 Arrays (their layout is named by the index constants below):
 
@@ -255,6 +258,10 @@ def crossfade(g, w, new, old):
             g[G_PROPOSED + i] = new[i]
         else:
             g[G_PROPOSED + i] = w * new[i] + (1.0 - w) * old[i]
+
+
+# the kernels that the others call, callees first (palsctl.compiled's helpers for numba)
+NUMBA_HELPERS = (finite, leverage, beta, pid, delta_fz)
 
 
 # --- the Python side's bindings (compiled with the module; not for numba) ----------------
