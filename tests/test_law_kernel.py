@@ -15,6 +15,7 @@ give other numbers."""
 import importlib.machinery
 import importlib.util
 import math
+import types
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -57,9 +58,14 @@ def compiled_kernels():
         import numba  # noqa: F401
     except ImportError:
         return out
-    from palsctl.compiled import compiled
-    fns = {name: compiled(getattr(K, name), K.NUMBA_HELPERS) for name in ("feedforward_pid", "bar", "gate", "crossfade")}
-    out.append(("numba", SimpleNamespace(**fns, state=K.state, inputs_outputs=K.inputs_outputs,
+    # numba's compilation as palsctl.compiled does it (helpers callees first), of the interpreted copy's
+    # functions, not cached on disk (a cache entry names its module, and this one is not importable)
+    from numba import njit
+    done = {}
+    for fn in (*K.NUMBA_HELPERS, K.feedforward_pid, K.bar, K.gate, K.crossfade):
+        done[fn.__name__] = njit(error_model="numpy")(
+            types.FunctionType(fn.__code__, dict(K.__dict__, **done), fn.__name__))
+    out.append(("numba", SimpleNamespace(**done, state=K.state, inputs_outputs=K.inputs_outputs,
                                          gate_array=K.gate_array)))
     return out
 
