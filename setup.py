@@ -16,8 +16,8 @@ from setuptools import Extension, setup
 
 # module name: the .py it compiles (and shadows); no debug information (-g0):
 # 0.3 instead of 1.6 MB on the ECU's flash
-KERNELS = [Extension("palsctl.estimation.kalman_kernel", ["palsctl/estimation/kalman_kernel.py"],
-                     extra_compile_args=["-g0"])]
+KERNELS = [Extension(name, [name.replace(".", "/") + ".py"], extra_compile_args=["-g0"])
+           for name in ("palsctl.estimation.kalman_kernel", "palsctl.bus.rx_kernel")]
 
 # C semantics where they equal numpy's: no bounds or wrap-around checks (the
 # callers allocate every array with its shape), IEEE division (x/0 is inf or

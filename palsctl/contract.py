@@ -203,17 +203,21 @@ class Contract:
     def input_messages(self) -> tuple[str, ...]:
         return tuple(dict.fromkeys(s.message for s in self.inputs))
 
-    def inputs_from(self, values_of):
-        """``values_of(message) -> {signal: value} | None`` -> ControllerInputs in SI;
-        a message without values gives NaN for its fields."""
-        cache = {}
-        out = []
+    def bind_inputs(self, rx, optional=()):
+        """The controller's inputs bound to the receive states ``rx``
+        (``bus.receive.Receiver``): returns the float64 array that
+        ``rx.inputs()`` fills with the ControllerInputs fields in SI (each
+        signal's last accepted value times its factor). A message without
+        values gives NaN for its fields, or 0 if it is in ``optional`` (a
+        never-received optional message; the supervisor tracks its health)."""
+        rows, messages, factors, fills = [], [], [], []
         for s in self.inputs:
-            if s.message not in cache:
-                cache[s.message] = values_of(s.message)
-            vals = cache[s.message]
-            out.append(vals[s.signal] * s.factor if vals is not None else math.nan)
-        return ControllerInputs._make(out)
+            state = rx.states[s.message]
+            rows.append(state.rows.start + state.spec.signals.index(s.signal))
+            messages.append(state.index)
+            factors.append(s.factor)
+            fills.append(0.0 if s.message in optional else math.nan)
+        return rx.bind_inputs(rows, messages, factors, fills)
 
     def to_bus(self, m) -> dict[str, dict[str, float]]:
         """SI inputs (any object with the ControllerInputs fields) -> {message:

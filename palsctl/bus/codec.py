@@ -7,12 +7,14 @@ message, integer Intel-order signals whose DBC range fits their bits). Values
 are in the DBC's engineering units; the conversion to SI lives with the users of
 the codec, once.
 
-The bit packing is done here from each message's layout, derived once from the
-DBC: the frame as one little-endian integer, each signal a shift and a mask
-(plus sign extension), scaled with cantools' own conversion objects. It gives
-the bytes and values cantools' ``Message.encode``/``decode`` give (a property
-test compares them), at a fraction of their per-call cost -- the loop decodes
-four to five frames and encodes one or two every 2 ms.
+The bit packing is done from each message's layout, derived once from the
+DBC into flat arrays (``MessageSpec.lay``, ``layf``: each signal a shift and a
+mask, plus sign extension, scaled with the numbers of cantools' own conversion
+objects) by the compiled kernel ``rx_kernel``. It gives the bytes and values
+cantools' ``Message.encode``/``decode`` give (a property test compares them),
+at a fraction of their per-call cost -- the loop decodes four to five frames
+and encodes one or two every 2 ms. The daemon's hot paths (``receive.Receiver``,
+``receive.Transmitter``) bind the same kernels to their own arrays.
 
 Encoding saturates every signal to its DBC range: a torque command must never
 wrap around to the opposite sign.
@@ -20,14 +22,16 @@ wrap around to the opposite sign.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping, NamedTuple
+from typing import Mapping, NamedTuple
 
 import cantools
+import numpy as np
 
 from ..errors import BusContractError
-from .e2e import COUNTER_INVALID, e2e_crc
+from . import rx_kernel
+from .e2e import COUNTER_INVALID, CRC_TABLE
 
 RESERVED = ("CRC", "Counter")
 
@@ -41,7 +45,6 @@ class SignalLayout(NamedTuple):
     sign_bit: int       # 1 << (length - 1) for a signed signal, else 0
     scale: float        # DBC value = raw * scale + offset (cantools' conversion's own numbers)
     offset: float
-    to_raw: Callable    # cantools' DBC value -> raw integer (its rounding)
 
 
 @dataclass(frozen=True)
@@ -58,6 +61,14 @@ class MessageSpec:
     receivers: tuple[str, ...]
     message: cantools.database.can.Message
     layout: tuple[SignalLayout, ...]     # the payload signals, in ``signals`` order
+    # the layout as the kernels read it (rx_kernel's LAYOUT_COLUMNS, LAYOUTF_COLUMNS), one row per signal
+    lay: np.ndarray = field(compare=False, repr=False)
+    layf: np.ndarray = field(compare=False, repr=False)
+    integer: tuple[bool, ...] = ()      # per signal: integer scale and offset (its values are ints, as cantools')
+
+    def values_of(self, values: list) -> dict[str, float]:
+        """{signal: value} of the signal values in order, ints where cantools gives ints."""
+        return {n: int(v) if i else v for n, v, i in zip(self.signals, values, self.integer)}
 
     @property
     def length(self) -> int:
@@ -111,8 +122,11 @@ class BusCodec:
         payload = tuple(s.name for s in m.signals if s.name not in RESERVED)
         limits = {s.name: (float(s.minimum), float(s.maximum)) for s in m.signals if s.name not in RESERVED}
         layout = tuple(BusCodec._layout(m.name, s, limits[s.name]) for s in m.signals if s.name not in RESERVED)
+        lay = np.array([(s.start, s.mask, s.sign_bit) for s in layout], np.int64).reshape(-1, 3)
+        layf = np.array([(s.scale, s.offset, *limits[s.name]) for s in layout], float).reshape(-1, 4)
         return MessageSpec(m.name, m.frame_id, int(attrs["E2EDataID"].value), m.cycle_time / 1000.0,
-                           payload, limits, tuple(m.senders), tuple(m.receivers), m, layout)
+                           payload, limits, tuple(m.senders), tuple(m.receivers), m, layout, lay, layf,
+                           tuple(isinstance(s.scale, int) and isinstance(s.offset, int) for s in layout))
 
     @staticmethod
     def _layout(message: str, s, limits: tuple[float, float]) -> SignalLayout:
@@ -123,7 +137,7 @@ class BusCodec:
         if not all(lo <= conv.numeric_scaled_to_raw(v) <= hi for v in limits):
             raise BusContractError(f"{message}.{s.name}: range {limits} does not fit {s.length} bits")
         return SignalLayout(s.name, s.start, (1 << s.length) - 1, (1 << (s.length - 1)) if s.is_signed else 0,
-                            conv.scale, conv.offset, conv.numeric_scaled_to_raw)
+                            conv.scale, conv.offset)
 
     # --- lookup -------------------------------------------------------------------
     @property
@@ -156,15 +170,11 @@ class BusCodec:
     def encode_spec(spec: MessageSpec, values: Mapping[str, float], counter: int) -> bytes:
         if not 0 <= counter < COUNTER_INVALID:
             raise ValueError(f"{spec.name}: counter {counter} outside 0..14")
-        frame = counter << 8
-        limits = spec.limits
-        for name, start, mask, _, _, _, to_raw in spec.layout:
-            lo, hi = limits[name]
-            v = values[name]
-            frame |= (to_raw(lo if v < lo else hi if v > hi else v) & mask) << start
-        raw = bytearray(frame.to_bytes(8, "little"))
-        raw[0] = e2e_crc(spec.data_id, raw)
-        return bytes(raw)
+        out = bytearray(8)
+        if not rx_kernel.encode(spec.lay, spec.layf, CRC_TABLE, spec.data_id, 0, len(spec.signals),
+                                np.array([values[n] for n in spec.signals], float), counter, out):
+            raise ValueError(f"{spec.name}: NaN in {dict(values)}")
+        return bytes(out)
 
     @staticmethod
     def quantise_spec(spec: MessageSpec, values: Mapping[str, float]) -> dict[str, float]:
@@ -172,22 +182,16 @@ class BusCodec:
         bytes: each value saturated and rounded to its signal's resolution (the
         raw value fits its bits: checked when the DBC is loaded). The batch
         simulator's bus, which cannot corrupt a frame."""
-        limits = spec.limits
-        out = {}
-        for name, _, _, _, scale, offset, to_raw in spec.layout:
-            lo, hi = limits[name]
-            v = values[name]
-            out[name] = to_raw(lo if v < lo else hi if v > hi else v) * scale + offset
-        return out
+        v = np.array([values[n] for n in spec.signals], float)
+        if not rx_kernel.quantise(spec.layf, 0, len(v), v, v):
+            raise ValueError(f"{spec.name}: NaN in {dict(values)}")
+        return spec.values_of(v.tolist())
 
     @staticmethod
     def decode_spec(spec: MessageSpec, data: bytes) -> dict[str, float]:
         """Signal values of a frame already checked by the caller (no E2E check)."""
-        frame = int.from_bytes(data, "little")
-        out = {}
-        for name, start, mask, sign_bit, scale, offset, _ in spec.layout:
-            raw = (frame >> start) & mask
-            if raw & sign_bit:
-                raw -= sign_bit << 1
-            out[name] = raw * scale + offset
-        return out
+        if len(data) != spec.length:
+            raise ValueError(f"{spec.name}: {len(data)} bytes, not {spec.length}")
+        out = np.zeros(len(spec.signals))
+        rx_kernel.decode(spec.lay, spec.layf, 0, len(out), bytes(data), out)
+        return spec.values_of(out.tolist())

@@ -14,6 +14,10 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+import numpy as np
+
+from . import rx_kernel
+
 COUNTER_MODULO = 15           # counters 0..14
 COUNTER_INVALID = 15
 
@@ -29,6 +33,7 @@ def _make_table(poly: int = 0x1D) -> tuple[int, ...]:
 
 
 _TABLE = _make_table()
+CRC_TABLE = np.array(_TABLE, np.int64)      # the kernels' copy (rx_kernel.crc)
 
 
 def crc8_sae_j1850(data: bytes, init: int = 0xFF, xor_out: int = 0xFF) -> int:
@@ -42,12 +47,7 @@ def crc8_sae_j1850(data: bytes, init: int = 0xFF, xor_out: int = 0xFF) -> int:
 
 def e2e_crc(data_id: int, frame: bytes) -> int:
     """Profile 1 CRC of an 8-byte frame (byte 0, the CRC itself, excluded)."""
-    table = _TABLE
-    crc = table[0xFF ^ (data_id & 0xFF)]
-    crc = table[crc ^ (data_id >> 8)]
-    for b in frame[1:8]:
-        crc = table[crc ^ b]
-    return crc ^ 0xFF
+    return int(rx_kernel.crc(CRC_TABLE, data_id, frame))
 
 
 def next_counter(counter: int) -> int:
@@ -66,16 +66,8 @@ class CounterStatus(IntEnum):
 
 
 def classify_counter(last: int | None, counter: int, max_delta: int) -> tuple[CounterStatus, int]:
-    """(status, frames lost) of ``counter`` after the last accepted ``last``."""
-    if counter == COUNTER_INVALID or not 0 <= counter <= COUNTER_INVALID:
-        return CounterStatus.INVALID, 0
-    if last is None:
-        return CounterStatus.INITIAL, 0
-    delta = (counter - last) % COUNTER_MODULO
-    if delta == 0:
-        return CounterStatus.REPEATED, 0
-    if delta == 1:
-        return CounterStatus.OK, 0
-    if delta <= max_delta:
-        return CounterStatus.OK_SOME_LOST, delta - 1
-    return CounterStatus.WRONG_SEQUENCE, 0
+    """(status, frames lost) of ``counter`` after the last accepted ``last``
+    (``rx_kernel.classify``, the receive kernel's own check)."""
+    status = CounterStatus(rx_kernel.classify(-1 if last is None else last, counter, max_delta))
+    lost = (counter - last) % COUNTER_MODULO - 1 if status == CounterStatus.OK_SOME_LOST else 0
+    return status, lost

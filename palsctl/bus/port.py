@@ -58,6 +58,8 @@ class BusPort:
         self.fatal_after_s = fatal_after_s
         self.send_timeout = send_timeout          # None: block until sent; 0: never wait (the daemon's loop)
         self.tx = Transmitter(codec)
+        self._frame_ids = {spec.name: spec.frame_id for spec in codec.messages}
+        self._out: dict[int, can.Message] = {}     # frame ID -> the Message sent, its 8 bytes rewritten each time
         self.listeners: list = []
         self.received = 0
         self.echoes = 0
@@ -141,11 +143,24 @@ class BusPort:
 
     # --- send --------------------------------------------------------------------
     def send(self, name: str, values, t: float | None = None) -> bool:
-        """Send contract message ``name`` with ``values`` (DBC units), E2E protected."""
-        return self.send_frame(self.codec.spec(name).frame_id, self.tx.payload(name, values), t)
+        """Send contract message ``name`` with ``values`` (DBC units: {signal:
+        value}, or the values in the message's signal order), E2E protected."""
+        frame_id = self._frame_ids.get(name)
+        if frame_id is None:
+            frame_id = self.codec.spec(name).frame_id      # raises the contract's error for an unknown name
+        return self.send_frame(frame_id, self.tx.payload(name, values), t)
 
     def send_frame(self, frame_id: int, data: bytes, t: float | None = None) -> bool:
-        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+        """Put an 8-byte standard frame out. Without listeners one ``can.Message``
+        per ID is kept and its bytes rewritten (python-can's transports copy or
+        pack the message in ``send``; a listener may keep it, so it gets its own)."""
+        msg = self._out.get(frame_id) if len(data) == 8 and not self.listeners else None
+        if msg is None:
+            msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+            if len(data) == 8 and not self.listeners:
+                self._out[frame_id] = msg
+        else:
+            msg.data[:] = data
         try:
             self.bus.send(msg, timeout=self.send_timeout)
         except can.CanError:

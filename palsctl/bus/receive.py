@@ -23,8 +23,16 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Mapping, NamedTuple
 
+import numpy as np
+
+from . import rx_kernel as K
 from .codec import BusCodec, MessageSpec
-from .e2e import CounterStatus, classify_counter, e2e_crc
+from .e2e import CRC_TABLE, CounterStatus
+
+ST = {n: i for i, n in enumerate(K.STATE_COLUMNS)}      # the kernel's columns, by name
+TIM = {n: i for i, n in enumerate(K.TIME_COLUMNS)}
+H_FLAGS = len(K.HEALTH_COLUMNS)
+F_VALID, F_STALE, F_COUNTER_OK = 1, 2, 4                 # rx_kernel's flags of a message's health
 
 
 class FrameResult(IntEnum):
@@ -40,6 +48,9 @@ class FrameResult(IntEnum):
     IMPLAUSIBLE_CHANGE = 9    # E2E-valid, in range, but moved further than a real signal can in the frames passed
 
 
+RESULTS = tuple(FrameResult)        # the kernel's int -> FrameResult, without constructing one per frame
+
+
 @dataclass(frozen=True)
 class RxLimits:
     """Receive policy. ``timeout_periods``: a message is stale after this many of
@@ -53,90 +64,67 @@ class RxLimits:
     counter_fail_limit: int = 3
 
 
-@dataclass
+def _count(col: str):
+    """A MessageState property reading one column of the receiver's state array."""
+    j = ST[col]
+    return property(lambda self: self._st.item(self.index, j))
+
+
 class MessageState:
-    spec: MessageSpec
-    limits: RxLimits
-    ranges: dict | None = None     # signal -> (lo, hi) accepted, DBC units (None: the DBC's)
-    steps: dict | None = None      # signal -> largest change per frame, DBC units (None: no check)
-    values: dict | None = None
-    last_counter: int | None = None
-    last_valid_t: float | None = None
-    frames: int = 0
-    accepted: int = 0
-    crc_errors: int = 0
-    dlc_errors: int = 0
-    counter_errors: int = 0        # invalid, repeated and wrong-sequence frames
-    lost: int = 0                  # frames missing inside accepted gaps
-    range_errors: int = 0          # E2E-valid frames with a value outside its accept range or moved too far
-    change_errors: int = 0         # ... of them, the ones that moved too far (plausibility in time)
-    frames_since: int | None = 0   # frames since the last accepted one (None: unknown, no reference)
-    counter_score: int = 0
-    last_status: CounterStatus | None = None
+    """One expected message's receive state, as a view of its row of the
+    receiver's arrays (the kernel writes them): the counts, the last counter,
+    the failure score, the time of the last valid frame and the last accepted
+    ``values`` ({signal: DBC value}; the same dict until a frame is accepted)."""
 
-    def __post_init__(self):
-        ranges = self.ranges if self.ranges is not None else self.spec.limits
-        # half a quantisation step of slack: a value encoded at the limit decodes within float error of it
-        self._checks = tuple((sig, lo - 0.5 * abs(self.spec.message.get_signal_by_name(sig).scale),
-                              hi + 0.5 * abs(self.spec.message.get_signal_by_name(sig).scale))
-                             for sig, (lo, hi) in ranges.items() if sig in self.spec.signals)
-        # one quantisation step of slack: two values each within half a step of the truth
-        self._steps = tuple((sig, d, abs(self.spec.message.get_signal_by_name(sig).scale))
-                            for sig, d in (self.steps or {}).items() if sig in self.spec.signals)
+    def __init__(self, receiver: "Receiver", index: int, spec: MessageSpec, ranges, steps):
+        self.spec, self.limits, self.ranges, self.steps = spec, receiver.limits, ranges, steps
+        self.index = index
+        self.rows = slice(receiver.sig0[index], receiver.sig0[index] + len(spec.signals))
+        self._st, self._tim, self._val = receiver.st, receiver.tim, receiver.val
+        self._values: dict | None = None
+        self._values_at = 0                 # accepted count of the frame ``_values`` holds
 
-    def update(self, data: bytes, t: float) -> FrameResult:
-        self.frames += 1
-        if len(data) != self.spec.length:
-            self.dlc_errors += 1
-            return FrameResult.WRONG_DLC
-        if data[0] != e2e_crc(self.spec.data_id, data):
-            self.crc_errors += 1
-            return FrameResult.CRC_ERROR
-        status, lost = classify_counter(self.last_counter, data[1] & 0x0F, self.limits.max_delta)
-        self.last_status = status
-        if status in (CounterStatus.INVALID, CounterStatus.REPEATED, CounterStatus.WRONG_SEQUENCE):
-            self.counter_errors += 1
-            self.counter_score = min(self.counter_score + 1, 2 * self.limits.counter_fail_limit)
-            if status == CounterStatus.WRONG_SEQUENCE:
-                self.last_counter = data[1] & 0x0F     # resynchronise on the new sequence
-                self.frames_since = None               # how many frames passed is unknown
-            return {CounterStatus.INVALID: FrameResult.COUNTER_INVALID,
-                    CounterStatus.REPEATED: FrameResult.REPEATED,
-                    CounterStatus.WRONG_SEQUENCE: FrameResult.WRONG_SEQUENCE}[status]
-        self.counter_score = max(self.counter_score - 1, 0)
-        self.lost += lost
-        self.last_counter = data[1] & 0x0F
-        return self.accept(BusCodec.decode_spec(self.spec, data), t, lost + 1)
+    frames = _count("frames")
+    accepted = _count("accepted")
+    crc_errors = _count("crc_errors")
+    dlc_errors = _count("dlc_errors")
+    counter_errors = _count("counter_errors")      # invalid, repeated and wrong-sequence frames
+    lost = _count("lost")                          # frames missing inside accepted gaps
+    range_errors = _count("range_errors")          # E2E-valid frames with a value outside its range or moved too far
+    change_errors = _count("change_errors")        # ... of them, the ones that moved too far (plausibility in time)
+    counter_score = _count("counter_score")
 
-    def accept(self, values: dict, t: float, frames: int = 1) -> FrameResult:
-        """The last step of ``update``: the decoded values of a frame that passed
-        the E2E checks (``frames`` after the previous one, by its counter) are
-        range-checked, checked for a plausible change from the last accepted
-        values, and become the message's values."""
-        if self.frames_since is not None:
-            self.frames_since += frames
-        for sig, lo, hi in self._checks:
-            if not lo <= values[sig] <= hi:
-                self.range_errors += 1
-                return FrameResult.OUT_OF_RANGE
-        n = self.frames_since
-        if self._steps and n is not None and self.values is not None and not self.stale(t):
-            last = self.values
-            for sig, d, q in self._steps:
-                if abs(values[sig] - last[sig]) > d * n + q:
-                    self.range_errors += 1
-                    self.change_errors += 1
-                    return FrameResult.IMPLAUSIBLE_CHANGE
-        self.frames_since = 0
-        self.values = values
-        self.last_valid_t = t
-        self.accepted += 1
-        return FrameResult.ACCEPTED
+    @property
+    def last_counter(self) -> int | None:
+        c = self._st.item(self.index, ST["last_counter"])
+        return None if c < 0 else c
+
+    @property
+    def frames_since(self) -> int | None:
+        """Frames since the last accepted one (None: unknown, no reference)."""
+        n = self._st.item(self.index, ST["frames_since"])
+        return None if n < 0 else n
+
+    @property
+    def last_status(self) -> CounterStatus | None:
+        c = self._st.item(self.index, ST["last_status"])
+        return None if c < 0 else CounterStatus(c)
+
+    @property
+    def last_valid_t(self) -> float | None:
+        t = self._tim.item(self.index, TIM["last_valid_t"])
+        return None if t != t else t
+
+    @property
+    def values(self) -> dict | None:
+        n = self.accepted
+        if n != self._values_at:
+            self._values = self.spec.values_of(self._val[self.rows].tolist())
+            self._values_at = n
+        return self._values
 
     def stale(self, t: float) -> bool:
-        if self.last_valid_t is None:
-            return True
-        return t - self.last_valid_t > self.limits.timeout_periods * self.spec.period
+        return bool(K.stale(self._tim, self.index, t))
 
     def counter_ok(self) -> bool:
         return self.counter_score < self.limits.counter_fail_limit
@@ -146,7 +134,7 @@ class MessageState:
         return not self.stale(t) and self.counter_ok()
 
 
-class MessageHealth(NamedTuple):      # built for every message every cycle: a tuple is cheap
+class MessageHealth(NamedTuple):
     name: str
     valid: bool
     stale: bool
@@ -161,33 +149,67 @@ class MessageHealth(NamedTuple):      # built for every message every cycle: a t
     range_errors: int
 
 
-class Health(NamedTuple):
-    """What the safety supervisor reads: per-message health and the totals."""
+_HEALTH_COUNTS = tuple(ST[c] for c in MessageHealth._fields[5:])
 
-    t: float
-    messages: dict[str, MessageHealth]
-    unknown_ids: int
-    unexpected: int
+
+class Health:
+    """What the safety supervisor reads: per-message health and the totals.
+
+    ``invalid_mask`` (bit i: the i-th of ``names`` is not valid), ``is_valid``
+    and the totals are the receiver's kernel figures, ready every cycle;
+    ``messages`` ({name: MessageHealth}) is built from the cycle's snapshot the
+    first time it is read. ``Health(t, messages, unknown_ids, unexpected)``
+    builds one from per-message healths (tests, a supervisor fed by hand)."""
+
+    __slots__ = ("t", "unknown_ids", "unexpected", "names", "invalid_mask", "crc_errors", "counter_errors",
+                 "range_errors", "_index", "_messages", "_flags", "_state", "_times")
+
+    def __init__(self, t: float, messages: dict[str, MessageHealth], unknown_ids: int, unexpected: int):
+        self.t, self.unknown_ids, self.unexpected = t, unknown_ids, unexpected
+        self.names = tuple(messages)
+        self._index = {n: i for i, n in enumerate(self.names)}
+        self._messages = messages
+        self.invalid_mask = sum(1 << i for i, h in enumerate(messages.values()) if not h.valid)
+        self.crc_errors = sum(h.crc_errors for h in messages.values())
+        self.counter_errors = sum(h.counter_errors for h in messages.values())
+        self.range_errors = sum(h.range_errors for h in messages.values())
+
+    @classmethod
+    def _snapshot(cls, t, names, index, summary, state, times, unknown_ids, unexpected) -> "Health":
+        h = cls.__new__(cls)
+        h.t, h.unknown_ids, h.unexpected, h.names, h._index = t, unknown_ids, unexpected, names, index
+        h.invalid_mask, h.crc_errors, h.counter_errors, h.range_errors = summary[:H_FLAGS]
+        h._flags, h._state, h._times, h._messages = summary, state, times, None
+        return h
+
+    def is_valid(self, name: str) -> bool:
+        """``name`` is expected, fresh and from a trusted counter sequence."""
+        i = self._index.get(name)
+        return i is not None and not self.invalid_mask >> i & 1
+
+    @property
+    def messages(self) -> dict[str, MessageHealth]:
+        if self._messages is None:
+            t, flags, rows, last = self.t, self._flags, self._state.tolist(), self._times.tolist()
+            out = {}
+            for i, n in enumerate(self.names):
+                f, row, lv = flags[H_FLAGS + i], rows[i], last[i]
+                out[n] = MessageHealth(n, bool(f & F_VALID), bool(f & F_STALE), bool(f & F_COUNTER_OK),
+                                       None if lv != lv else t - lv, *(row[j] for j in _HEALTH_COUNTS))
+            self._messages = out
+        return self._messages
 
     def invalid(self) -> tuple[str, ...]:
-        return tuple(n for n, h in self.messages.items() if not h.valid)
-
-    @property
-    def crc_errors(self) -> int:
-        return sum(h.crc_errors for h in self.messages.values())
-
-    @property
-    def counter_errors(self) -> int:
-        return sum(h.counter_errors for h in self.messages.values())
-
-    @property
-    def range_errors(self) -> int:
-        return sum(h.range_errors for h in self.messages.values())
+        return tuple(n for i, n in enumerate(self.names) if self.invalid_mask >> i & 1)
 
 
 @dataclass
 class Receiver:
-    """Receive states of the messages a node expects; feed it every frame."""
+    """Receive states of the messages a node expects; feed it every frame.
+
+    The states are flat arrays (``rx_kernel``'s columns), one row per expected
+    message and one value per signal, allocated once: the kernel checks,
+    decodes and accepts each frame in place; ``states`` are views of them."""
 
     codec: BusCodec
     expected: tuple[str, ...]
@@ -197,55 +219,118 @@ class Receiver:
 
     def __post_init__(self):
         r, d = self.ranges or {}, self.steps or {}
-        self.states = {n: MessageState(self.codec.spec(n), self.limits, r.get(n), d.get(n)) for n in self.expected}
-        self._by_id = {s.spec.frame_id: s for s in self.states.values()}
+        specs = [self.codec.spec(n) for n in self.expected]
+        n_msg = len(specs)
+        sizes = [len(s.signals) for s in specs]
+        self.sig0 = [sum(sizes[:i]) for i in range(n_msg)]
+        n_sig = sum(sizes)
+        self.lay = np.ascontiguousarray(np.concatenate([s.lay for s in specs]) if specs
+                                        else np.zeros((0, len(K.LAYOUT_COLUMNS)), np.int64))
+        self.layf = np.ascontiguousarray(np.concatenate([s.layf for s in specs]) if specs
+                                         else np.zeros((0, len(K.LAYOUTF_COLUMNS))))
+        self.msg = np.zeros((n_msg, len(K.MESSAGE_COLUMNS)), np.int64)
+        self.chk = np.zeros((n_sig, len(K.CHECK_COLUMNS)), np.int64)
+        self.chkf = np.zeros((n_sig, len(K.CHECKF_COLUMNS)))
+        self.st = np.zeros((n_msg, len(K.STATE_COLUMNS)), np.int64)
+        self.tim = np.zeros((n_msg, len(K.TIME_COLUMNS)))
+        self.val = np.zeros(n_sig)
+        self.work = np.zeros(n_sig)
+        for k, spec in enumerate(specs):
+            self.msg[k] = (spec.data_id, self.sig0[k], sizes[k], spec.length)
+            ranges = r.get(spec.name)
+            ranges = ranges if ranges is not None else spec.limits
+            steps = d.get(spec.name) or {}
+            for i, sig in enumerate(spec.signals):
+                row = self.sig0[k] + i
+                q = abs(spec.layf[i, K.LAYOUTF_COLUMNS.index("scale")])
+                if sig in ranges:       # half a quantisation step of slack: a value at the limit decodes near it
+                    lo, hi = ranges[sig]
+                    self.chk[row, 0], self.chkf[row, 0], self.chkf[row, 1] = 1, lo - 0.5 * q, hi + 0.5 * q
+                if sig in steps:        # one step of slack: two values each within half a step of the truth
+                    self.chk[row, 1], self.chkf[row, 2], self.chkf[row, 3] = 1, steps[sig], q
+            self.tim[k, TIM["timeout"]] = self.limits.timeout_periods * spec.period
+        self.st[:, ST["last_counter"]] = self.st[:, ST["last_status"]] = -1
+        self.tim[:, TIM["last_valid_t"]] = np.nan
+        self._hout = np.zeros(H_FLAGS + n_msg, np.int64)
+        self._last_valid = self.tim[:, TIM["last_valid_t"]]          # a view: the health snapshot's ages
+        self._bind(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0))
+        self.states = {spec.name: MessageState(self, k, spec, r.get(spec.name), d.get(spec.name))
+                       for k, spec in enumerate(specs)}
+        self._index = {n: k for k, n in enumerate(self.expected)}
+        self._by_id = {spec.frame_id: k for k, spec in enumerate(specs)}
         self.unknown_ids = 0
         self.unexpected = 0
+
+    def _bind(self, *inputs) -> None:
+        """The arrays bound to the kernel once (``inputs``: ``bind_inputs``' five arrays)."""
+        self.kernel = K.Receive(self.lay, self.layf, self.msg, CRC_TABLE, self.chk, self.chkf, self.st, self.tim,
+                                self.val, self.work, self.limits.max_delta, self.limits.counter_fail_limit,
+                                self._hout, *inputs)
+        self._receive, self.inputs = self.kernel.receive, self.kernel.inputs
 
     @classmethod
     def for_node(cls, codec: BusCodec, node: str, limits: RxLimits | None = None, ranges=None,
                  steps=None) -> "Receiver":
         return cls(codec, tuple(s.name for s in codec.received_by(node)), limits or RxLimits(), ranges, steps)
 
+    def bind_inputs(self, rows, messages, factors, fills):
+        """Bind an input vector: ``inputs()`` then gives ``val[rows[i]] * factors[i]``
+        where message ``messages[i]`` (an index in ``expected``) has values, else
+        ``fills[i]``. Returns the vector (a float64 array written in place)."""
+        out = np.zeros(len(rows))
+        self._bind(np.array(rows, np.int64), np.array(messages, np.int64), np.array(factors, float),
+                   np.array(fills, float), out)
+        return out
+
     def on_frame(self, arbitration_id: int, data: bytes, t: float) -> FrameResult:
-        state = self._by_id.get(arbitration_id)
-        if state is None:
+        k = self._by_id.get(arbitration_id)
+        if k is None:
             if self.codec.by_id(arbitration_id) is None:
                 self.unknown_ids += 1
                 return FrameResult.UNKNOWN_ID
             self.unexpected += 1
             return FrameResult.UNEXPECTED
-        return state.update(bytes(data), t)
+        return RESULTS[self._receive(k, data, len(data), t)]
 
-    def on_values(self, name: str, values: dict, t: float) -> FrameResult:
+    def on_values(self, name: str, values: Mapping[str, float], t: float) -> FrameResult:
         """A frame of ``name`` that cannot have been corrupted (the batch
         simulator's bus), given as its decoded ``values``: counted, range-checked
         and accepted as ``on_frame`` accepts a frame that passes the E2E checks."""
         state = self.states[name]
-        state.frames += 1
-        return state.accept(values, t)
+        work, row = self.work, state.rows.start
+        for i, sig in enumerate(state.spec.signals):
+            work[row + i] = values[sig]
+        return RESULTS[self.kernel.accept(state.index, t)]
 
     def values(self, name: str) -> dict | None:
         """Last valid values of ``name`` (None before the first valid frame)."""
         return self.states[name].values
 
+    def index(self, name: str) -> int:
+        """``name``'s row in the arrays (its bit in ``Health.invalid_mask``)."""
+        return self._index[name]
+
     def health(self, t: float) -> Health:
-        msgs = {}
-        for n, s in self.states.items():
-            stale, counter_ok = s.stale(t), s.counter_ok()
-            msgs[n] = MessageHealth(
-                n, not stale and counter_ok, stale, counter_ok,
-                None if s.last_valid_t is None else t - s.last_valid_t,
-                s.frames, s.accepted, s.crc_errors, s.dlc_errors, s.counter_errors, s.lost, s.range_errors)
-        return Health(t, msgs, self.unknown_ids, self.unexpected)
+        self.kernel.health(t)
+        return Health._snapshot(t, self.expected, self._index, self._hout.tolist(), self.st.copy(),
+                                self._last_valid.copy(), self.unknown_ids, self.unexpected)
 
 
 class Transmitter:
-    """Alive counters per message; builds protected payloads."""
+    """Alive counters per message; builds protected payloads (``rx_kernel.encode``
+    over the codec's layout, its own work space: one per port, so two threads'
+    ports never share a buffer)."""
 
     def __init__(self, codec: BusCodec):
         self.codec = codec
         self._counters: dict[str, int] = {}
+        specs = codec.messages
+        sizes = [len(s.signals) for s in specs]
+        self._rows = {s.name: (k, sum(sizes[:k]), s.signals) for k, s in enumerate(specs)}
+        msg = np.array([(s.data_id, sum(sizes[:k]), sizes[k], s.length) for k, s in enumerate(specs)], np.int64)
+        self._work, self.frame = np.zeros(sum(sizes)), bytearray(8)
+        self.kernel = K.Codec(np.concatenate([s.lay for s in specs]), np.concatenate([s.layf for s in specs]), msg,
+                              CRC_TABLE, self._work, self.frame)
 
     def next_counter(self, name: str) -> int:
         """The alive counter of the next ``name`` frame (0..14, +1 per frame)."""
@@ -254,4 +339,18 @@ class Transmitter:
         return c
 
     def payload(self, name: str, values) -> bytes:
-        return self.codec.encode(name, values, self.next_counter(name))
+        """The protected payload of ``name`` with ``values``: {signal: DBC value}
+        or the values in the message's signal order (a sequence)."""
+        k, row, signals = self._rows[name]
+        work = self._work
+        if isinstance(values, Mapping):
+            for i, sig in enumerate(signals):
+                work[row + i] = values[sig]
+        else:
+            if len(values) != len(signals):
+                raise ValueError(f"{name}: {len(values)} values for {len(signals)} signals")
+            for i, v in enumerate(values):
+                work[row + i] = v
+        if not self.kernel.encode(k, self.next_counter(name)):
+            raise ValueError(f"{name}: NaN in {values}")
+        return bytes(self.frame)

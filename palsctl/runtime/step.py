@@ -122,30 +122,45 @@ class InputReader:
     def __init__(self, config: Config, contract: Contract | None = None):
         self.contract = c = contract or default_contract()
         s = config.safety
-        self.rx = Receiver.for_node(c.codec, "PALSCTL", RxLimits(s.stale_periods, s.max_counter_delta), c.ranges,
-                                    c.steps)
-        self._optional = set(c.input_messages) - set(REQUIRED)
-        self._zeros = {n: dict.fromkeys(c.codec.spec(n).signals, 0.0) for n in self._optional}
+        self.rx = rx = Receiver.for_node(c.codec, "PALSCTL", RxLimits(s.stale_periods, s.max_counter_delta),
+                                         c.ranges, c.steps)
+        self._inputs = c.bind_inputs(rx, set(c.input_messages) - set(REQUIRED))
+        self._make = ControllerInputs._make
         self._mode_names = {v: k for k, v in c.mode_values.items()}
+        self._ah = rx.states["Actuator_Health"]
+        self._ah_bit = rx.index("Actuator_Health")
         self._ah_faults = tuple(f"Fault{corner}" for corner in c.corners)
-        self._req = self.rx.states["Controller_Mode_Request"]
+        self._corner_faults: tuple = ()
+        self._corner_faults_at = 0            # Actuator_Health frames accepted when _corner_faults was read
+        self._req = rx.states["Controller_Mode_Request"]
         self._req_seen = (0, 0)               # (accepted, range_errors) of the mode request already handled
-        self._status_rx = self.rx.states["Actuator_Status"]
+        self._status_rx = rx.states["Actuator_Status"]
         self._status_seen = 0                 # Actuator_Status frames already handed on
 
     def read(self, t: float, dt: float, can_state: str = "error-active", foreign_frames: int = 0,
              overruns: int = 0, requests: tuple = ()) -> StepInputs:
         """The cycle's inputs at ``t`` [s], ``dt`` [s] after the previous one;
         ``requests``: ((mode, source), ...) from the loop's other channels."""
-        health = self.rx.health(t)
+        rx = self.rx
+        health = rx.health(t)
+        rx.inputs()
         corner_faults = None
-        if health.messages["Actuator_Health"].valid:
-            ah = self.rx.values("Actuator_Health")
-            corner_faults = tuple(int(ah[name]) for name in self._ah_faults)
-        measured_new = self._status_rx.accepted != self._status_seen
-        self._status_seen = self._status_rx.accepted
-        return StepInputs(t, dt, health, self.contract.inputs_from(self._values), corner_faults, measured_new,
-                          can_state, foreign_frames, overruns, tuple(requests) + self._can_requests())
+        if not health.invalid_mask >> self._ah_bit & 1:
+            n = self._ah.accepted
+            if n != self._corner_faults_at:
+                ah = self._ah.values
+                self._corner_faults, self._corner_faults_at = tuple(int(ah[name]) for name in self._ah_faults), n
+            corner_faults = self._corner_faults
+        n = self._status_rx.accepted
+        measured_new = n != self._status_seen
+        self._status_seen = n
+        requests = tuple(requests) + self._can_requests() if requests or self._req_changed() else ()
+        return StepInputs(t, dt, health, self._make(self._inputs.tolist()), corner_faults, measured_new,
+                          can_state, foreign_frames, overruns, requests)
+
+    def _req_changed(self) -> bool:
+        req = self._req
+        return (req.accepted, req.range_errors) != self._req_seen
 
     def _can_requests(self) -> tuple:
         req = self._req
@@ -160,14 +175,6 @@ class InputReader:
             out.append((self._mode_names.get(v, f"value {v}"), "CAN Controller_Mode_Request"))
         self._req_seen = seen
         return tuple(out)
-
-    def _values(self, name: str):
-        """Last valid values; a never-received optional message reads as zeros (the
-        supervisor tracks its health separately), a required one as missing."""
-        v = self.rx.values(name)
-        if v is None and name in self._optional:
-            return self._zeros[name]
-        return v
 
 
 class ControlStep:
@@ -230,7 +237,7 @@ class ControlStep:
             for bits in corner_faults:
                 act_faults |= bits
         measured = None
-        if health.messages["Actuator_Status"].valid:
+        if health.is_valid("Actuator_Status"):
             measured = (m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr)
         while self._overrun_times and self._overrun_times[0] < t - 1.0:
             self._overrun_times.popleft()
