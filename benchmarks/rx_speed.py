@@ -13,8 +13,9 @@ and inside them python-can's own ``bus.recv`` / ``bus.send`` (timed by a wrapper
 around the bus methods; "ours" is the section minus python-can's share). Each
 timer costs ~0.1 us, included in the section it brackets.
 
-``--base REV``: the same measurement on the code of git revision REV (exported
-to a temporary directory, its Cython kernels built there), in interleaved
+``--base REV``: the same measurement on the code of git revision REV (its
+palsctl exported to a temporary directory, with this tree's built kernels
+whose source it shares), in interleaved
 repeats with this tree's, each in its own process -- before/after side by side.
 Prints medians; asserts nothing about speed.
 """
@@ -25,6 +26,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -119,20 +121,28 @@ def measure(cycles: int) -> dict:
 
 
 def export(rev: str, into: Path) -> Path:
-    """Revision ``rev``'s palsctl and setup.py in ``into``, its kernels built there."""
-    tar = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "palsctl", "setup.py"], check=True,
+    """Revision ``rev``'s palsctl in ``into``, with this tree's built kernels
+    where their source is the same (else that kernel runs interpreted there)."""
+    tar = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "palsctl", "dbc"], check=True,
                          capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", str(into)], input=tar, check=True)
-    subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--inplace"], cwd=into, check=True,
-                   capture_output=True)
+    for so in (ROOT / "palsctl").rglob("*_kernel.*.so"):
+        rel = so.relative_to(ROOT)
+        py = rel.parent / (rel.name.split(".")[0] + ".py")
+        if (into / py).exists() and (into / py).read_bytes() == (ROOT / py).read_bytes():
+            shutil.copy(so, into / rel)
+        else:
+            print(f"base {rev}: {py} not there or not the same source: interpreted there")
     return into
 
 
 def run_in(path: Path, cycles: int) -> dict:
     env = dict(os.environ, PYTHONPATH=str(path))
-    out = subprocess.run([sys.executable, __file__, "--child", str(cycles)], env=env, check=True,
-                         capture_output=True, text=True).stdout
-    return json.loads(out.strip().splitlines()[-1])
+    out = subprocess.run([sys.executable, __file__, "--child", str(cycles)], env=env, capture_output=True,
+                         text=True)
+    if out.returncode:
+        raise SystemExit(f"{path}: {out.stderr}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:

@@ -93,24 +93,7 @@ class BusPort:
                 self._error_since = None          # the read worked (a frame, or nothing waiting)
                 if msg is None:
                     return None
-                if msg.is_error_frame:
-                    self.can.on_error_frame(msg.arbitration_id, msg.data)
-                elif msg.is_remote_frame:
-                    self.remote_frames += 1
-                elif msg.is_extended_id:
-                    self.extended += 1
-                elif msg.arbitration_id in self.own_ids:
-                    sent, data = self._sent[msg.arbitration_id], bytes(msg.data)
-                    if data in sent:
-                        sent.remove(data)
-                        self.echoes += 1
-                    else:
-                        self.foreign += 1
-                else:
-                    self.received += 1
-                    self.can.on_good_frame()
-                    if self.listeners:
-                        self._log(msg, True, t)
+                if self._take(msg, t):
                     return msg
             if end is None:
                 if failed:
@@ -119,6 +102,30 @@ class BusPort:
             remaining = end - time.monotonic()
             if remaining <= 0.0:
                 return None
+
+    def _take(self, msg: can.Message, t: float | None) -> bool:
+        """The filter (the module doc): True for a frame that may be a contract
+        frame; any other is counted here and dropped."""
+        if msg.is_error_frame:
+            self.can.on_error_frame(msg.arbitration_id, msg.data)
+        elif msg.is_remote_frame:
+            self.remote_frames += 1
+        elif msg.is_extended_id:
+            self.extended += 1
+        elif msg.arbitration_id in self.own_ids:
+            sent, data = self._sent[msg.arbitration_id], bytes(msg.data)
+            if data in sent:
+                sent.remove(data)
+                self.echoes += 1
+            else:
+                self.foreign += 1
+        else:
+            self.received += 1
+            self.can.on_good_frame()
+            if self.listeners:
+                self._log(msg, True, t)
+            return True
+        return False
 
     def _receive_error(self, exc: Exception) -> None:
         now = time.monotonic()
@@ -131,14 +138,22 @@ class BusPort:
                                 f"({self.receive_errors} errors): {self.last_receive_error}") from exc
 
     def drain(self, receiver: Receiver, t: float) -> int:
-        """Feed every waiting frame to ``receiver`` at time ``t``; how many."""
+        """Feed every waiting frame to ``receiver`` at time ``t``; how many. (``recv``
+        with no wait, its loop unrolled here: one call less per frame.)"""
         n = 0
+        recv, take, feed = self.bus.recv, self._take, receiver.feed
         while n < MAX_DRAIN:
-            msg = self.recv(0.0, t)
+            try:
+                msg = recv(timeout=0.0)
+            except (can.CanError, OSError) as exc:
+                self._receive_error(exc)
+                break                         # the next cycle polls again
+            self._error_since = None
             if msg is None:
                 break
-            receiver.on_frame(msg.arbitration_id, msg.data, t)
-            n += 1
+            if take(msg, t):
+                feed(msg.arbitration_id, msg.data, t)
+                n += 1
         return n
 
     # --- send --------------------------------------------------------------------

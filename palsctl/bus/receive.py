@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
+from operator import itemgetter
 from typing import Mapping, NamedTuple
 
 import numpy as np
@@ -149,54 +150,65 @@ class MessageHealth(NamedTuple):
     range_errors: int
 
 
-_HEALTH_COUNTS = tuple(ST[c] for c in MessageHealth._fields[5:])
+_HEALTH_COUNTS = itemgetter(*(ST[c] for c in MessageHealth._fields[5:]))   # a state row -> MessageHealth's counts
+_new_health = tuple.__new__
 
 
 class Health:
     """What the safety supervisor reads: per-message health and the totals.
 
-    ``invalid_mask`` (bit i: the i-th of ``names`` is not valid), ``is_valid``
-    and the totals are the receiver's kernel figures, ready every cycle;
+    ``invalid_mask`` (bit i: the i-th of ``names`` is not valid), ``is_valid``,
+    ``accepted``, ``range_errors_of`` and the totals are the receiver kernel's
+    figures of the cycle, ready without a Python object per message;
     ``messages`` ({name: MessageHealth}) is built from the cycle's snapshot the
     first time it is read. ``Health(t, messages, unknown_ids, unexpected)``
     builds one from per-message healths (tests, a supervisor fed by hand)."""
 
     __slots__ = ("t", "unknown_ids", "unexpected", "names", "invalid_mask", "crc_errors", "counter_errors",
-                 "range_errors", "_index", "_messages", "_flags", "_state", "_times")
+                 "range_errors", "_index", "_messages", "_summary", "_state", "_times")
 
     def __init__(self, t: float, messages: dict[str, MessageHealth], unknown_ids: int, unexpected: int):
-        self.t, self.unknown_ids, self.unexpected = t, unknown_ids, unexpected
-        self.names = tuple(messages)
-        self._index = {n: i for i, n in enumerate(self.names)}
+        hs = tuple(messages.values())
+        summary = [sum(1 << i for i, h in enumerate(hs) if not h.valid), sum(h.crc_errors for h in hs),
+                   sum(h.counter_errors for h in hs), sum(h.range_errors for h in hs)]
+        summary += [h.valid * F_VALID | h.stale * F_STALE | h.counter_ok * F_COUNTER_OK for h in hs]
+        summary += [h.accepted for h in hs] + [h.range_errors for h in hs]
+        names = tuple(messages)
+        self._fill(t, names, {n: i for i, n in enumerate(names)}, summary, None, None, unknown_ids, unexpected)
         self._messages = messages
-        self.invalid_mask = sum(1 << i for i, h in enumerate(messages.values()) if not h.valid)
-        self.crc_errors = sum(h.crc_errors for h in messages.values())
-        self.counter_errors = sum(h.counter_errors for h in messages.values())
-        self.range_errors = sum(h.range_errors for h in messages.values())
 
     @classmethod
     def _snapshot(cls, t, names, index, summary, state, times, unknown_ids, unexpected) -> "Health":
         h = cls.__new__(cls)
-        h.t, h.unknown_ids, h.unexpected, h.names, h._index = t, unknown_ids, unexpected, names, index
-        h.invalid_mask, h.crc_errors, h.counter_errors, h.range_errors = summary[:H_FLAGS]
-        h._flags, h._state, h._times, h._messages = summary, state, times, None
+        h._fill(t, names, index, summary, state, times, unknown_ids, unexpected)
         return h
+
+    def _fill(self, t, names, index, summary, state, times, unknown_ids, unexpected) -> None:
+        self.t, self.unknown_ids, self.unexpected, self.names, self._index = t, unknown_ids, unexpected, names, index
+        self.invalid_mask, self.crc_errors, self.counter_errors, self.range_errors = summary[:H_FLAGS]
+        self._summary, self._state, self._times, self._messages = summary, state, times, None
 
     def is_valid(self, name: str) -> bool:
         """``name`` is expected, fresh and from a trusted counter sequence."""
         i = self._index.get(name)
         return i is not None and not self.invalid_mask >> i & 1
 
+    def accepted(self, name: str) -> int:
+        """Frames of ``name`` accepted so far."""
+        return self._summary[H_FLAGS + len(self.names) + self._index[name]]
+
+    def range_errors_of(self, name: str) -> int:
+        """Frames of ``name`` rejected for a value out of range or moved too far, so far."""
+        return self._summary[H_FLAGS + 2 * len(self.names) + self._index[name]]
+
     @property
     def messages(self) -> dict[str, MessageHealth]:
         if self._messages is None:
-            t, flags, rows, last = self.t, self._flags, self._state.tolist(), self._times.tolist()
-            out = {}
-            for i, n in enumerate(self.names):
-                f, row, lv = flags[H_FLAGS + i], rows[i], last[i]
-                out[n] = MessageHealth(n, bool(f & F_VALID), bool(f & F_STALE), bool(f & F_COUNTER_OK),
-                                       None if lv != lv else t - lv, *(row[j] for j in _HEALTH_COUNTS))
-            self._messages = out
+            t, flags, counts = self.t, self._summary[H_FLAGS:], map(_HEALTH_COUNTS, self._state.tolist())
+            self._messages = {n: _new_health(MessageHealth, (n, f & F_VALID != 0, f & F_STALE != 0,
+                                                             f & F_COUNTER_OK != 0, None if lv != lv else t - lv)
+                                             + c)
+                              for n, f, lv, c in zip(self.names, flags, self._times.tolist(), counts)}
         return self._messages
 
     def invalid(self) -> tuple[str, ...]:
@@ -251,7 +263,7 @@ class Receiver:
             self.tim[k, TIM["timeout"]] = self.limits.timeout_periods * spec.period
         self.st[:, ST["last_counter"]] = self.st[:, ST["last_status"]] = -1
         self.tim[:, TIM["last_valid_t"]] = np.nan
-        self._hout = np.zeros(H_FLAGS + n_msg, np.int64)
+        self._hout = np.zeros(H_FLAGS + 3 * n_msg, np.int64)
         self._last_valid = self.tim[:, TIM["last_valid_t"]]          # a view: the health snapshot's ages
         self._bind(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0))
         self.states = {spec.name: MessageState(self, k, spec, r.get(spec.name), d.get(spec.name))
@@ -291,6 +303,14 @@ class Receiver:
             self.unexpected += 1
             return FrameResult.UNEXPECTED
         return RESULTS[self._receive(k, data, len(data), t)]
+
+    def feed(self, arbitration_id: int, data, t: float) -> None:
+        """``on_frame`` without its result (the port's drain)."""
+        k = self._by_id.get(arbitration_id)
+        if k is None:
+            self.on_frame(arbitration_id, data, t)
+        else:
+            self._receive(k, data, len(data), t)
 
     def on_values(self, name: str, values: Mapping[str, float], t: float) -> FrameResult:
         """A frame of ``name`` that cannot have been corrupted (the batch
@@ -343,7 +363,7 @@ class Transmitter:
         or the values in the message's signal order (a sequence)."""
         k, row, signals = self._rows[name]
         work = self._work
-        if isinstance(values, Mapping):
+        if type(values) is dict or isinstance(values, Mapping):
             for i, sig in enumerate(signals):
                 work[row + i] = values[sig]
         else:

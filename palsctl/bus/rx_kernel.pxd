@@ -55,7 +55,7 @@ cpdef long long receive(long long[:, ::1] lay, double[:, ::1] layf, long long[:,
                         Py_ssize_t k, const unsigned char[::1] data, Py_ssize_t n, double t) noexcept
 
 @cython.locals(mask=cython.longlong, crc_errors=cython.longlong, counter_errors=cython.longlong,
-               range_errors=cython.longlong, k=Py_ssize_t, flags=cython.longlong, is_stale=bint, counter_ok=bint)
+               range_errors=cython.longlong, k=Py_ssize_t, n=Py_ssize_t, flags=cython.longlong, is_stale=bint, counter_ok=bint)
 cpdef long long health(long long[:, ::1] st, double[:, ::1] tim, long long fail_limit, double t,
                        long long[::1] out) noexcept
 

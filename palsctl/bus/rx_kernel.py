@@ -90,8 +90,9 @@ STATE_COLUMNS = ("last_counter", "frames", "accepted", "crc_errors", "dlc_errors
 T_TIMEOUT = 0
 T_LAST_VALID = 1
 TIME_COLUMNS = ("timeout", "last_valid_t")
-# health summary (``health``'s ``out``): the invalid messages as bits, three totals, then per message
-# its flags (H_VALID | H_STALE | H_COUNTER_OK)
+# health summary (``health``'s ``out``): the invalid messages as bits, three totals, then per message k
+# its flags (F_VALID | F_STALE | F_COUNTER_OK) at H_FLAGS + k, its accepted frames at H_FLAGS + n + k and
+# its range errors at H_FLAGS + 2 n + k (n messages)
 H_INVALID = 0
 H_CRC = 1
 H_COUNTER = 2
@@ -286,9 +287,10 @@ def receive(lay, layf, msg, table, chk, chkf, st, tim, val, work, max_delta, fai
 
 
 def health(st, tim, fail_limit, t, out):
-    """The receive states' health at ``t`` into ``out`` (H_*; per message k its
-    F_* flags at ``H_FLAGS + k``): valid = fresh and a trusted counter. Returns
-    the invalid messages as bits (bit k: message k)."""
+    """The receive states' health at ``t`` into ``out`` (H_*, then per message
+    its flags, accepted frames and range errors): valid = fresh and a trusted
+    counter. Returns the invalid messages as bits (bit k: message k)."""
+    n = st.shape[0]
     mask = 0
     crc_errors = 0
     counter_errors = 0
@@ -306,6 +308,8 @@ def health(st, tim, fail_limit, t, out):
         else:
             mask |= 1 << k
         out[H_FLAGS + k] = flags
+        out[H_FLAGS + n + k] = st[k, S_ACCEPTED]
+        out[H_FLAGS + 2 * n + k] = st[k, S_RANGE]
         crc_errors += st[k, S_CRC]
         counter_errors += st[k, S_COUNTER]
         range_errors += st[k, S_RANGE]

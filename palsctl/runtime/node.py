@@ -82,7 +82,7 @@ class ControlNode:
         t0 = time.perf_counter_ns()
         inputs = self.reader.read(t, dt, self.port.can.state, self.port.foreign, overruns, requests)
         out = self.step(inputs)
-        self.port.send("Rocker_Torque_Cmd", self.contract.torque_values(out.torque))
+        self.port.send("Rocker_Torque_Cmd", out.torque)       # the contract's corner order: the signals' order
         status = self.records.status_due(t, out.decision)
         if status is not None:
             self.port.send("Controller_Status", status)

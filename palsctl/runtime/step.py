@@ -128,13 +128,11 @@ class InputReader:
         self._make = ControllerInputs._make
         self._mode_names = {v: k for k, v in c.mode_values.items()}
         self._ah = rx.states["Actuator_Health"]
-        self._ah_bit = rx.index("Actuator_Health")
         self._ah_faults = tuple(f"Fault{corner}" for corner in c.corners)
         self._corner_faults: tuple = ()
         self._corner_faults_at = 0            # Actuator_Health frames accepted when _corner_faults was read
         self._req = rx.states["Controller_Mode_Request"]
         self._req_seen = (0, 0)               # (accepted, range_errors) of the mode request already handled
-        self._status_rx = rx.states["Actuator_Status"]
         self._status_seen = 0                 # Actuator_Status frames already handed on
 
     def read(self, t: float, dt: float, can_state: str = "error-active", foreign_frames: int = 0,
@@ -145,33 +143,30 @@ class InputReader:
         health = rx.health(t)
         rx.inputs()
         corner_faults = None
-        if not health.invalid_mask >> self._ah_bit & 1:
-            n = self._ah.accepted
+        if health.is_valid("Actuator_Health"):
+            n = health.accepted("Actuator_Health")
             if n != self._corner_faults_at:
                 ah = self._ah.values
                 self._corner_faults, self._corner_faults_at = tuple(int(ah[name]) for name in self._ah_faults), n
             corner_faults = self._corner_faults
-        n = self._status_rx.accepted
+        n = health.accepted("Actuator_Status")
         measured_new = n != self._status_seen
         self._status_seen = n
-        requests = tuple(requests) + self._can_requests() if requests or self._req_changed() else ()
+        seen = (health.accepted("Controller_Mode_Request"), health.range_errors_of("Controller_Mode_Request"))
+        requests = tuple(requests) + self._can_requests(seen) if requests or seen != self._req_seen else ()
         return StepInputs(t, dt, health, self._make(self._inputs.tolist()), corner_faults, measured_new,
                           can_state, foreign_frames, overruns, requests)
 
-    def _req_changed(self) -> bool:
-        req = self._req
-        return (req.accepted, req.range_errors) != self._req_seen
-
-    def _can_requests(self) -> tuple:
-        req = self._req
-        seen = (req.accepted, req.range_errors)
+    def _can_requests(self, seen: tuple) -> tuple:
+        """Mode requests from the CAN Controller_Mode_Request frames since the
+        last cycle (``seen``: its accepted frames and range errors now)."""
         if seen == self._req_seen:
             return ()
         out = []
-        if req.range_errors != self._req_seen[1]:
+        if seen[1] != self._req_seen[1]:
             out.append(("<out of range>", "CAN Controller_Mode_Request"))
-        if req.accepted != self._req_seen[0]:
-            v = int(req.values["RequestedMode"])
+        if seen[0] != self._req_seen[0]:
+            v = int(self._req.values["RequestedMode"])
             out.append((self._mode_names.get(v, f"value {v}"), "CAN Controller_Mode_Request"))
         self._req_seen = seen
         return tuple(out)

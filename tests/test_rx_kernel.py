@@ -1,0 +1,237 @@
+"""The receive/send kernel (palsctl.bus.rx_kernel) compiled against the same
+source interpreted.
+
+The compiled kernel is the one the wheel builds (Cython, from the .py and its
+.pxd; present after ``pip install`` or ``setup.py build_ext --inplace``); where
+it is not built, numba's compilation of the free functions that do not call a
+second level of helpers (decode, encode, quantise, health, inputs) stands in.
+Over random frame sequences -- good frames, corrupted CRCs, wrong DLCs,
+repeated, skipped and wild counters, values out of range, values that jump,
+gaps that make a message stale -- the compiled receiver gives the same result
+per frame, the same state arrays and the same values (to 1e-9: in fact
+exactly), health and SI inputs as the interpreted source; encode gives the
+same bytes, quantise and decode the same values. A stale extension (the .py
+edited, not rebuilt) fails here too."""
+
+import importlib.machinery
+import importlib.util
+import random
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from palsctl.bus import rx_kernel
+from palsctl.bus.e2e import CRC_TABLE
+from palsctl.bus.receive import Receiver, RxLimits, Transmitter
+from palsctl.contract import contract
+
+C = contract()
+CODEC = C.codec
+EXPECTED = tuple(s.name for s in CODEC.received_by("PALSCTL"))
+SPECS = CODEC.messages
+
+
+def interpreted_kernel():
+    """rx_kernel.py run by the interpreter, whether or not its compiled extension shadows it."""
+    source = Path(rx_kernel.__spec__.origin).with_name("rx_kernel.py")
+    loader = importlib.machinery.SourceFileLoader("rx_kernel_interpreted", str(source))
+    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(loader.name, loader))
+    loader.exec_module(module)
+    return module
+
+
+INTERPRETED = interpreted_kernel()
+CYTHON = not rx_kernel.__spec__.origin.endswith(".py")
+
+
+def numba_available():
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def leaf_kernels():
+    """(name, module-like) of the compiled free functions that call at most one level of helpers."""
+    if CYTHON:
+        return [("cython", rx_kernel)]
+    if not numba_available():
+        return []
+    from types import SimpleNamespace
+
+    from palsctl.compiled import compiled
+    k = rx_kernel
+    return [("numba", SimpleNamespace(decode=compiled(k.decode), encode=compiled(k.encode, (k.to_raw, k.crc)),
+                                      quantise=compiled(k.quantise, (k.to_raw,)),
+                                      health=compiled(k.health, (k.stale,)), inputs=compiled(k.inputs)))]
+
+
+LEAVES = leaf_kernels()
+
+
+def _receivers():
+    """The daemon's receiver, once on the compiled kernel and once on the interpreted one."""
+    pair = []
+    for module in (rx_kernel, INTERPRETED):
+        rx = Receiver(CODEC, EXPECTED, RxLimits(5.0, 2, 3), C.ranges, C.steps)
+        inputs = _input_arrays(rx)
+        rx.kernel = module.Receive(rx.lay, rx.layf, rx.msg, CRC_TABLE, rx.chk, rx.chkf, rx.st, rx.tim, rx.val,
+                                   rx.work, 2, 3, rx._hout, *inputs)
+        rx._receive, rx.inputs = rx.kernel.receive, rx.kernel.inputs
+        rx.kernel_inputs = inputs[-1]
+        pair.append(rx)
+    return pair
+
+
+def _input_arrays(rx):
+    rows, messages, factors, fills = [], [], [], []
+    for s in C.inputs:
+        state = rx.states[s.message]
+        rows.append(state.rows.start + state.spec.signals.index(s.signal))
+        messages.append(state.index)
+        factors.append(s.factor)
+        fills.append(0.0 if s.message == "Steering" else np.nan)
+    return (np.array(rows, np.int64), np.array(messages, np.int64), np.array(factors), np.array(fills),
+            np.zeros(len(rows)))
+
+
+def _frames(rng: random.Random, n: int):
+    """(name, data, dt) of a random frame sequence with every kind of fault."""
+    tx = Transmitter(CODEC)
+    out = []
+    for _ in range(n):
+        name = rng.choice(EXPECTED)
+        spec = CODEC.spec(name)
+        kind = rng.randrange(10)
+        values = {}
+        for sig in spec.signals:
+            lo, hi = spec.limits[sig]
+            # near the last value, anywhere in the DBC range, or a jump
+            values[sig] = rng.choice([0.0, lo, hi, rng.uniform(lo, hi), rng.uniform(-1.0, 1.0)])
+        data = bytearray(tx.payload(name, values))
+        if kind == 0:
+            data[rng.randrange(8)] ^= 1 << rng.randrange(8)              # corrupted: CRC (or a counter flip)
+        elif kind == 1:
+            data = data[:rng.randrange(8)] if rng.random() < 0.5 else data + b"\0"   # wrong DLC
+        elif kind == 2:
+            data[1] = (data[1] & 0xF0) | rng.randrange(16)              # any counter, CRC made valid
+            data[0] = INTERPRETED.crc(CRC_TABLE, spec.data_id, bytes(data))
+        elif kind == 3:
+            out.append((name, bytes(data), rng.choice([0.0, 0.001])))    # the same frame twice: repeated
+        elif kind == 4:
+            tx.next_counter(name)                                       # a frame lost
+        dt = rng.choice([0.0, 0.001, 0.002, 0.002, 0.01, 0.5])          # 0.5 s: stale
+        out.append((name, bytes(data), dt))
+    return out
+
+
+def _state(rx, t):
+    """Everything the kernel keeps or computes: state counts, times, values, health, SI inputs."""
+    rx.kernel.health(t)
+    rx.inputs()
+    return rx.st.copy(), rx.tim.copy(), rx.val.copy(), rx._hout.copy(), rx.kernel_inputs.copy()
+
+
+@pytest.mark.skipif(not CYTHON, reason="the compiled receiver is the Cython extension (not built here)")
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 300))
+def test_the_compiled_receiver_matches_the_interpreted_source(seed, n):
+    compiled, interpreted = _receivers()
+    t = 0.0
+    for name, data, dt in _frames(random.Random(seed), n):
+        t += dt
+        fid = CODEC.spec(name).frame_id
+        assert compiled.on_frame(fid, data, t) == interpreted.on_frame(fid, data, t), (name, data.hex())
+        (st_c, tim_c, val_c, h_c, in_c), (st_i, tim_i, val_i, h_i, in_i) = _state(compiled, t), _state(interpreted, t)
+        assert np.array_equal(st_c, st_i) and np.array_equal(h_c, h_i)
+        for a, b in ((tim_c, tim_i), (val_c, val_i), (in_c, in_i)):
+            assert np.allclose(a, b, rtol=1e-9, atol=1e-9, equal_nan=True)
+    assert compiled.health(t).messages == interpreted.health(t).messages
+
+
+@pytest.mark.skipif(not CYTHON, reason="the compiled receiver is the Cython extension (not built here)")
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 60))
+def test_the_batch_path_matches_the_interpreted_source(seed, n):
+    """``on_values`` (decoded values, NaN and out-of-range ones included) through both kernels."""
+    compiled, interpreted = _receivers()
+    rng = random.Random(seed)
+    t = 0.0
+    for _ in range(n):
+        name = rng.choice(EXPECTED)
+        spec = CODEC.spec(name)
+        values = {s: rng.choice([0.0, float("nan"), spec.limits[s][1] * 1.5, rng.uniform(*spec.limits[s])])
+                  for s in spec.signals}
+        t += rng.choice([0.0, 0.002, 0.5])
+        assert compiled.on_values(name, values, t) == interpreted.on_values(name, values, t)
+        assert np.array_equal(compiled.st, interpreted.st)
+        assert np.allclose(compiled.val, interpreted.val, rtol=1e-9, atol=1e-9, equal_nan=True)
+
+
+@pytest.mark.skipif(not LEAVES, reason="no compiled kernel here (no extension built, no numba)")
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(spec=st.sampled_from(SPECS), data=st.data(), counter=st.integers(0, 14),
+       payload=st.binary(min_size=8, max_size=8))
+def test_compiled_encode_decode_quantise_match_the_interpreted_source(spec, data, counter, payload):
+    values = np.array([data.draw(st.one_of(st.floats(-1e5, 1e5, allow_nan=False), st.sampled_from(
+        [spec.limits[s][0], spec.limits[s][1], 0.5 * spec.layf[i, 0], -0.5 * spec.layf[i, 0],
+         float("inf"), -float("inf")]))) for i, s in enumerate(spec.signals)])
+    ns = len(values)
+    for name, k in LEAVES:
+        ref, got = bytearray(8), bytearray(8)
+        assert INTERPRETED.encode(spec.lay, spec.layf, CRC_TABLE, spec.data_id, 0, ns, values, counter, ref)
+        got_arr = np.zeros(8, np.uint8)
+        assert k.encode(spec.lay, spec.layf, CRC_TABLE, spec.data_id, 0, ns, values, counter,
+                        got if name == "cython" else got_arr)
+        assert (bytes(got) if name == "cython" else got_arr.tobytes()) == bytes(ref), name
+        q_ref, q_got = np.zeros(ns), np.zeros(ns)
+        INTERPRETED.quantise(spec.layf, 0, ns, values, q_ref)
+        k.quantise(spec.layf, 0, ns, values, q_got)
+        assert np.array_equal(q_ref, q_got), name
+        d_ref, d_got = np.zeros(ns), np.zeros(ns)
+        INTERPRETED.decode(spec.lay, spec.layf, 0, ns, payload, d_ref)
+        k.decode(spec.lay, spec.layf, 0, ns, payload if name == "cython" else np.frombuffer(payload, np.uint8), d_got)
+        assert np.array_equal(d_ref, d_got), name
+        nan = values.copy()
+        nan[0] = float("nan")
+        assert not k.encode(spec.lay, spec.layf, CRC_TABLE, spec.data_id, 0, ns, nan, counter,
+                            got if name == "cython" else got_arr), "a NaN is never encoded"
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 200))
+def test_the_health_figures_agree_with_the_messages(seed, n):
+    """Health's kernel figures (invalid_mask, is_valid, accepted, range_errors_of,
+    the totals) say what its per-message healths say, for a receiver's snapshot
+    and for a Health built from the messages; the snapshot does not move with
+    later frames."""
+    rx = Receiver(CODEC, EXPECTED, RxLimits(5.0, 2, 3), C.ranges, C.steps)
+    t = 0.0
+    frames = _frames(random.Random(seed), n)
+    for name, data, dt in frames:
+        t += dt
+        rx.on_frame(CODEC.spec(name).frame_id, data, t)
+    h = rx.health(t)
+    for name, data, dt in frames:                # later frames: the snapshot stays what it was
+        rx.on_frame(CODEC.spec(name).frame_id, data, t + dt)
+    for health in (h, type(h)(h.t, dict(h.messages), h.unknown_ids, h.unexpected)):
+        msgs = health.messages
+        assert health.invalid() == tuple(m for m in EXPECTED if not msgs[m].valid)
+        for name in EXPECTED:
+            m = msgs[name]
+            assert health.is_valid(name) == m.valid
+            assert (health.accepted(name), health.range_errors_of(name)) == (m.accepted, m.range_errors)
+        assert health.crc_errors == sum(m.crc_errors for m in msgs.values())
+        assert health.counter_errors == sum(m.counter_errors for m in msgs.values())
+        assert health.range_errors == sum(m.range_errors for m in msgs.values())
+        assert not health.is_valid("Rocker_Torque_Cmd"), "not expected: never valid"
+    twin = Receiver(CODEC, EXPECTED, RxLimits(5.0, 2, 3), C.ranges, C.steps)     # the same frames, no more
+    t = 0.0
+    for name, data, dt in frames:
+        t += dt
+        twin.on_frame(CODEC.spec(name).frame_id, data, t)
+    assert h.messages == twin.health(t).messages
