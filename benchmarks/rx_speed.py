@@ -10,8 +10,10 @@ virtual bus, lockstep): per cycle, the medians of
 * send: ``BusPort.send`` of Rocker_Torque_Cmd every cycle and Controller_Status
   when due (encode, E2E, can.Message, python-can send),
 and inside them python-can's own ``bus.recv`` / ``bus.send`` (timed by a wrapper
-around the bus methods; "ours" is the section minus python-can's share). Each
-timer costs ~0.1 us, included in the section it brackets.
+around the bus methods; "ours" is the section minus python-can's share). The
+wrappers' own cost outside what they time is in "ours": "wrappers" estimates it
+per cycle (its per-call cost on a no-op times the calls per cycle); "cycle" is
+the whole cycle, drain included.
 
 ``--base REV``: the same measurement on the code of git revision REV (its
 palsctl exported to a temporary directory, with this tree's built kernels
@@ -56,10 +58,12 @@ def measure(cycles: int) -> dict:
                      accel_y=4.0, yaw_rate=4.0 / 25.0)
     clock = time.perf_counter_ns
     acc = {"can_recv": 0, "can_send": 0, "read": 0, "send": 0}
+    calls = {"recv": 0, "send": 0}
 
     bus_recv, bus_send = a.recv, a.send
 
     def recv(timeout=None):
+        calls["recv"] += 1
         t0 = clock()
         try:
             return bus_recv(timeout)
@@ -67,6 +71,7 @@ def measure(cycles: int) -> dict:
             acc["can_recv"] += clock() - t0
 
     def send(msg, timeout=None):
+        calls["send"] += 1
         t0 = clock()
         try:
             return bus_send(msg, timeout)
@@ -112,12 +117,46 @@ def measure(cycles: int) -> dict:
     assert node.decision.mode == "FF_PID", node.decision
     a.shutdown()
     b.shutdown()
-    us = np.array(rows[500:], dtype=float) / 1000.0
+    us = np.array(rows[len(rows) // 10:], dtype=float) / 1000.0      # the first tenth: warm-up
+    per_call = wrapper_cost()
+    calls_per_cycle = (calls["recv"] + calls["send"]) / cycles
     drain, can_recv, read, send_, can_send, cycle = us.T
     med = lambda x: float(np.median(x))  # noqa: E731
     return {"drain": med(drain), "can_recv": med(can_recv), "drain_ours": med(drain - can_recv),
             "read": med(read), "send": med(send_), "can_send": med(can_send), "send_ours": med(send_ - can_send),
-            "ours": med(drain - can_recv + read + send_ - can_send), "cycle": med(drain + cycle)}
+            "ours": med(drain - can_recv + read + send_ - can_send), "cycle": med(drain + cycle),
+            "wrappers": per_call * calls_per_cycle}
+
+
+def wrapper_cost(n: int = 20000) -> float:
+    """[us] per call of a bus-method timer wrapper that falls outside the time it
+    measures (so counts in "ours"): the wrapper around a no-op, timed from outside,
+    minus what it measured inside, minus the bare call."""
+    clock = time.perf_counter_ns
+    acc = [0]
+
+    def f(timeout=None):
+        return None
+
+    def w(timeout=None):
+        t0 = clock()
+        try:
+            return f(timeout)
+        finally:
+            acc[0] += clock() - t0
+    best = float("inf")
+    for _ in range(5):
+        acc[0] = 0
+        t0 = clock()
+        for _ in range(n):
+            w(0.0)
+        outer = clock() - t0
+        t0 = clock()
+        for _ in range(n):
+            f(0.0)
+        bare = clock() - t0
+        best = min(best, (outer - acc[0] - bare) / n / 1000.0)
+    return best
 
 
 def export(rev: str, into: Path) -> Path:
@@ -155,7 +194,7 @@ def main() -> None:
     if args.child:
         print(json.dumps(measure(args.child)))
         return
-    keys = ("drain", "can_recv", "drain_ours", "read", "send", "can_send", "send_ours", "ours", "cycle")
+    keys = ("drain", "can_recv", "drain_ours", "read", "send", "can_send", "send_ours", "ours", "cycle", "wrappers")
     print(f"load average at start {os.getloadavg()[0]:.2f}; medians [us] per cycle over {args.cycles} cycles")
     print(f"{'run':<12}" + "".join(f"{k:>11}" for k in keys))
     with tempfile.TemporaryDirectory() as tmp:
