@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
-from operator import itemgetter
 from typing import Mapping, NamedTuple
 
 import numpy as np
@@ -32,7 +31,9 @@ from .e2e import CRC_TABLE, CounterStatus
 
 ST = {n: i for i, n in enumerate(K.STATE_COLUMNS)}      # the kernel's columns, by name
 TIM = {n: i for i, n in enumerate(K.TIME_COLUMNS)}
-H_FLAGS = len(K.HEALTH_COLUMNS)
+H_FLAGS = len(K.HEALTH_COLUMNS)                         # the health summary: totals, then HM_N figures a message
+HM_N = len(K.HEALTH_MESSAGE_COLUMNS)
+HM_ACCEPTED, HM_RANGE = K.HEALTH_MESSAGE_COLUMNS.index("accepted"), K.HEALTH_MESSAGE_COLUMNS.index("range_errors")
 F_VALID, F_STALE, F_COUNTER_OK = 1, 2, 4                 # rx_kernel's flags of a message's health
 
 
@@ -150,7 +151,6 @@ class MessageHealth(NamedTuple):
     range_errors: int
 
 
-_HEALTH_COUNTS = itemgetter(*(ST[c] for c in MessageHealth._fields[5:]))   # a state row -> MessageHealth's counts
 _new_health = tuple.__new__
 
 
@@ -165,28 +165,28 @@ class Health:
     builds one from per-message healths (tests, a supervisor fed by hand)."""
 
     __slots__ = ("t", "unknown_ids", "unexpected", "names", "invalid_mask", "crc_errors", "counter_errors",
-                 "range_errors", "_index", "_messages", "_summary", "_state", "_times")
+                 "range_errors", "_index", "_messages", "_summary", "_times")
 
     def __init__(self, t: float, messages: dict[str, MessageHealth], unknown_ids: int, unexpected: int):
         hs = tuple(messages.values())
         summary = [sum(1 << i for i, h in enumerate(hs) if not h.valid), sum(h.crc_errors for h in hs),
                    sum(h.counter_errors for h in hs), sum(h.range_errors for h in hs)]
-        summary += [h.valid * F_VALID | h.stale * F_STALE | h.counter_ok * F_COUNTER_OK for h in hs]
-        summary += [h.accepted for h in hs] + [h.range_errors for h in hs]
+        for h in hs:
+            summary += (h.valid * F_VALID | h.stale * F_STALE | h.counter_ok * F_COUNTER_OK, *h[5:])
         names = tuple(messages)
-        self._fill(t, names, {n: i for i, n in enumerate(names)}, summary, None, None, unknown_ids, unexpected)
+        self._fill(t, names, {n: i for i, n in enumerate(names)}, summary, None, unknown_ids, unexpected)
         self._messages = messages
 
     @classmethod
-    def _snapshot(cls, t, names, index, summary, state, times, unknown_ids, unexpected) -> "Health":
+    def _snapshot(cls, t, names, index, summary, times, unknown_ids, unexpected) -> "Health":
         h = cls.__new__(cls)
-        h._fill(t, names, index, summary, state, times, unknown_ids, unexpected)
+        h._fill(t, names, index, summary, times, unknown_ids, unexpected)
         return h
 
-    def _fill(self, t, names, index, summary, state, times, unknown_ids, unexpected) -> None:
+    def _fill(self, t, names, index, summary, times, unknown_ids, unexpected) -> None:
         self.t, self.unknown_ids, self.unexpected, self.names, self._index = t, unknown_ids, unexpected, names, index
         self.invalid_mask, self.crc_errors, self.counter_errors, self.range_errors = summary[:H_FLAGS]
-        self._summary, self._state, self._times, self._messages = summary, state, times, None
+        self._summary, self._times, self._messages = summary, times, None
 
     def is_valid(self, name: str) -> bool:
         """``name`` is expected, fresh and from a trusted counter sequence."""
@@ -195,20 +195,22 @@ class Health:
 
     def accepted(self, name: str) -> int:
         """Frames of ``name`` accepted so far."""
-        return self._summary[H_FLAGS + len(self.names) + self._index[name]]
+        return self._summary[H_FLAGS + HM_N * self._index[name] + HM_ACCEPTED]
 
     def range_errors_of(self, name: str) -> int:
         """Frames of ``name`` rejected for a value out of range or moved too far, so far."""
-        return self._summary[H_FLAGS + 2 * len(self.names) + self._index[name]]
+        return self._summary[H_FLAGS + HM_N * self._index[name] + HM_RANGE]
 
     @property
     def messages(self) -> dict[str, MessageHealth]:
         if self._messages is None:
-            t, flags, counts = self.t, self._summary[H_FLAGS:], map(_HEALTH_COUNTS, self._state.tolist())
-            self._messages = {n: _new_health(MessageHealth, (n, f & F_VALID != 0, f & F_STALE != 0,
-                                                             f & F_COUNTER_OK != 0, None if lv != lv else t - lv)
-                                             + c)
-                              for n, f, lv, c in zip(self.names, flags, self._times.tolist(), counts)}
+            t, s, out = self.t, self._summary, {}
+            for i, (n, lv) in enumerate(zip(self.names, self._times.tolist())):
+                o = H_FLAGS + HM_N * i
+                f = s[o]
+                out[n] = _new_health(MessageHealth, (n, f & F_VALID != 0, f & F_STALE != 0, f & F_COUNTER_OK != 0,
+                                                     None if lv != lv else t - lv, *s[o + 1:o + HM_N]))
+            self._messages = out
         return self._messages
 
     def invalid(self) -> tuple[str, ...]:
@@ -263,7 +265,7 @@ class Receiver:
             self.tim[k, TIM["timeout"]] = self.limits.timeout_periods * spec.period
         self.st[:, ST["last_counter"]] = self.st[:, ST["last_status"]] = -1
         self.tim[:, TIM["last_valid_t"]] = np.nan
-        self._hout = np.zeros(H_FLAGS + 3 * n_msg, np.int64)
+        self._hout = np.zeros(H_FLAGS + HM_N * n_msg, np.int64)
         self._last_valid = self.tim[:, TIM["last_valid_t"]]          # a view: the health snapshot's ages
         self._bind(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0))
         self.states = {spec.name: MessageState(self, k, spec, r.get(spec.name), d.get(spec.name))
@@ -332,8 +334,8 @@ class Receiver:
 
     def health(self, t: float) -> Health:
         self.kernel.health(t)
-        return Health._snapshot(t, self.expected, self._index, self._hout.tolist(), self.st.copy(),
-                                self._last_valid.copy(), self.unknown_ids, self.unexpected)
+        return Health._snapshot(t, self.expected, self._index, self._hout.tolist(), self._last_valid.copy(),
+                                self.unknown_ids, self.unexpected)
 
 
 class Transmitter:

@@ -14,6 +14,7 @@ cdef Py_ssize_t M_DATA_ID, M_SIG0, M_NSIG, M_LENGTH, C_RANGE, C_STEP, CF_LO, CF_
 cdef Py_ssize_t S_LAST_COUNTER, S_FRAMES, S_ACCEPTED, S_CRC, S_DLC, S_COUNTER, S_LOST, S_RANGE, S_CHANGE
 cdef Py_ssize_t S_SINCE, S_SCORE, S_STATUS, S_VALUES, T_TIMEOUT, T_LAST_VALID
 cdef Py_ssize_t H_INVALID, H_CRC, H_COUNTER, H_RANGE, H_FLAGS
+cdef Py_ssize_t HM_FLAGS, HM_FRAMES, HM_ACCEPTED, HM_CRC, HM_DLC, HM_COUNTER, HM_LOST, HM_RANGE, HM_N
 cdef long long F_VALID, F_STALE, F_COUNTER_OK
 
 @cython.locals(c=cython.longlong, i=Py_ssize_t)
@@ -55,7 +56,7 @@ cpdef long long receive(long long[:, ::1] lay, double[:, ::1] layf, long long[:,
                         Py_ssize_t k, const unsigned char[::1] data, Py_ssize_t n, double t) noexcept
 
 @cython.locals(mask=cython.longlong, crc_errors=cython.longlong, counter_errors=cython.longlong,
-               range_errors=cython.longlong, k=Py_ssize_t, n=Py_ssize_t, flags=cython.longlong, is_stale=bint, counter_ok=bint)
+               range_errors=cython.longlong, k=Py_ssize_t, o=Py_ssize_t, flags=cython.longlong, is_stale=bint, counter_ok=bint)
 cpdef long long health(long long[:, ::1] st, double[:, ::1] tim, long long fail_limit, double t,
                        long long[::1] out) noexcept
 

@@ -91,14 +91,24 @@ T_TIMEOUT = 0
 T_LAST_VALID = 1
 TIME_COLUMNS = ("timeout", "last_valid_t")
 # health summary (``health``'s ``out``): the invalid messages as bits, three totals, then per message k
-# its flags (F_VALID | F_STALE | F_COUNTER_OK) at H_FLAGS + k, its accepted frames at H_FLAGS + n + k and
-# its range errors at H_FLAGS + 2 n + k (n messages)
+# HM_N figures from H_FLAGS + HM_N * k: its F_* flags and MessageHealth's counts, in that order
 H_INVALID = 0
 H_CRC = 1
 H_COUNTER = 2
 H_RANGE = 3
 H_FLAGS = 4
 HEALTH_COLUMNS = ("invalid_mask", "crc_errors", "counter_errors", "range_errors")
+HM_FLAGS = 0
+HM_FRAMES = 1
+HM_ACCEPTED = 2
+HM_CRC = 3
+HM_DLC = 4
+HM_COUNTER = 5
+HM_LOST = 6
+HM_RANGE = 7
+HM_N = 8
+HEALTH_MESSAGE_COLUMNS = ("flags", "frames", "accepted", "crc_errors", "dlc_errors", "counter_errors", "lost",
+                          "range_errors")
 F_VALID = 1
 F_STALE = 2
 F_COUNTER_OK = 4
@@ -288,9 +298,8 @@ def receive(lay, layf, msg, table, chk, chkf, st, tim, val, work, max_delta, fai
 
 def health(st, tim, fail_limit, t, out):
     """The receive states' health at ``t`` into ``out`` (H_*, then per message
-    its flags, accepted frames and range errors): valid = fresh and a trusted
-    counter. Returns the invalid messages as bits (bit k: message k)."""
-    n = st.shape[0]
+    its flags and counts, HM_*): valid = fresh and a trusted counter. Returns
+    the invalid messages as bits (bit k: message k)."""
     mask = 0
     crc_errors = 0
     counter_errors = 0
@@ -307,9 +316,15 @@ def health(st, tim, fail_limit, t, out):
             flags |= F_VALID
         else:
             mask |= 1 << k
-        out[H_FLAGS + k] = flags
-        out[H_FLAGS + n + k] = st[k, S_ACCEPTED]
-        out[H_FLAGS + 2 * n + k] = st[k, S_RANGE]
+        o = H_FLAGS + HM_N * k
+        out[o + HM_FLAGS] = flags
+        out[o + HM_FRAMES] = st[k, S_FRAMES]
+        out[o + HM_ACCEPTED] = st[k, S_ACCEPTED]
+        out[o + HM_CRC] = st[k, S_CRC]
+        out[o + HM_DLC] = st[k, S_DLC]
+        out[o + HM_COUNTER] = st[k, S_COUNTER]
+        out[o + HM_LOST] = st[k, S_LOST]
+        out[o + HM_RANGE] = st[k, S_RANGE]
         crc_errors += st[k, S_CRC]
         counter_errors += st[k, S_COUNTER]
         range_errors += st[k, S_RANGE]
