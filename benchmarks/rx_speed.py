@@ -11,9 +11,9 @@ virtual bus, lockstep): per cycle, the medians of
   when due (encode, E2E, can.Message, python-can send),
 and inside them python-can's own ``bus.recv`` / ``bus.send`` (timed by a wrapper
 around the bus methods; "ours" is the section minus python-can's share). The
-wrappers' own cost outside what they time is in "ours": "wrappers" estimates it
-per cycle (its per-call cost on a no-op times the calls per cycle); "cycle" is
-the whole cycle, drain included.
+wrappers' own cost outside what they time is in "ours": "wrappers" bounds it
+per cycle (a wrapper's whole cost on a no-op times the calls per cycle); "cycle"
+is the whole cycle, drain included.
 
 ``--base REV``: the same measurement on the code of git revision REV (its
 palsctl exported to a temporary directory, with this tree's built kernels
@@ -129,9 +129,9 @@ def measure(cycles: int) -> dict:
 
 
 def wrapper_cost(n: int = 20000) -> float:
-    """[us] per call of a bus-method timer wrapper that falls outside the time it
-    measures (so counts in "ours"): the wrapper around a no-op, timed from outside,
-    minus what it measured inside, minus the bare call."""
+    """[us] per call of a bus-method timer wrapper, all of it (an upper bound of
+    the part that counts in "ours"): the wrapper around a no-op minus the bare
+    no-op, the best of five."""
     clock = time.perf_counter_ns
     acc = [0]
 
@@ -146,16 +146,14 @@ def wrapper_cost(n: int = 20000) -> float:
             acc[0] += clock() - t0
     best = float("inf")
     for _ in range(5):
-        acc[0] = 0
         t0 = clock()
         for _ in range(n):
             w(0.0)
-        outer = clock() - t0
+        wrapped = clock() - t0
         t0 = clock()
         for _ in range(n):
             f(0.0)
-        bare = clock() - t0
-        best = min(best, (outer - acc[0] - bare) / n / 1000.0)
+        best = min(best, (wrapped - (clock() - t0)) / n / 1000.0)
     return best
 
 

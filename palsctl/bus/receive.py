@@ -15,6 +15,13 @@ is rejected and counted the same way (a forged or broken frame; no reference
 after a wrong sequence or once the message is stale: the next frame in range
 is the new reference). Time is passed in; nothing here reads a clock, and nothing raises on
 a bad frame -- it is rejected, counted and reflected in ``health``.
+
+The arithmetic is ``rx_kernel``'s (compiled ahead of time where the wheel is
+built): the states are flat arrays, one row per expected message and one value
+per signal, allocated once and written in place per frame; ``MessageState`` is
+a view of a row, ``Health`` the cycle's snapshot of the kernel's summary (its
+``invalid_mask``, ``is_valid``, ``accepted``, ``range_errors_of`` and totals
+without a Python object per message; ``messages`` built when first read).
 """
 
 from __future__ import annotations
