@@ -235,3 +235,25 @@ def test_the_health_figures_agree_with_the_messages(seed, n):
         t += dt
         twin.on_frame(CODEC.spec(name).frame_id, data, t)
     assert h.messages == twin.health(t).messages
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 40))
+def test_values_quantised_in_the_receiver_are_the_codecs(seed, n):
+    """``on_values(..., quantise=True)`` (the batch's bus in one kernel pass)
+    leaves the receive states where quantise_spec then on_values leaves them."""
+    fused = Receiver(CODEC, EXPECTED, RxLimits(5.0, 2, 3), C.ranges, C.steps)
+    apart = Receiver(CODEC, EXPECTED, RxLimits(5.0, 2, 3), C.ranges, C.steps)
+    rng = random.Random(seed)
+    t = 0.0
+    for _ in range(n):
+        name = rng.choice(EXPECTED)
+        spec = CODEC.spec(name)
+        values = {s: rng.choice([0.0, spec.limits[s][1] * 1.5, rng.uniform(*spec.limits[s]), rng.uniform(-1, 1)])
+                  for s in spec.signals}
+        t += rng.choice([0.0, 0.002, 0.5])
+        assert fused.on_values(name, values, t, quantise=True) == apart.on_values(name, CODEC.quantise_spec(spec, values), t)
+        assert np.array_equal(fused.st, apart.st) and np.array_equal(fused.val, apart.val)
+        assert fused.values(name) == apart.values(name)
+    with pytest.raises(ValueError):
+        fused.on_values(name, dict(values, **{spec.signals[0]: float("nan")}), t, quantise=True)

@@ -22,6 +22,7 @@ wrap around to the opposite sign.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, NamedTuple
@@ -91,6 +92,7 @@ class BusCodec:
             raise BusContractError(f"{path}: cannot load DBC strictly: {exc}") from exc
         self.path = path
         self.db = db
+        self._local = threading.local()     # each thread's bound kernel (``bound``) for the *_spec methods
         self._by_name: dict[str, MessageSpec] = {}
         self._by_id: dict[int, MessageSpec] = {}
         data_ids = set()
@@ -166,32 +168,81 @@ class BusCodec:
         spec = self.spec(name)
         return self.encode_spec(spec, values, counter)
 
-    @staticmethod
-    def encode_spec(spec: MessageSpec, values: Mapping[str, float], counter: int) -> bytes:
+    def bound(self) -> "BoundCodec":
+        """A new work space over every message's layout, bound to the kernels."""
+        return BoundCodec(self.messages)
+
+    def _bound(self, spec: MessageSpec) -> "BoundCodec":
+        """This thread's bound kernel, if ``spec`` is this codec's (else a new one for ``spec``)."""
+        if self._by_name.get(spec.name) is not spec:
+            return BoundCodec((spec,))
+        b = getattr(self._local, "bound", None)
+        if b is None:
+            b = self._local.bound = self.bound()
+        return b
+
+    def encode_spec(self, spec: MessageSpec, values: Mapping[str, float], counter: int) -> bytes:
         if not 0 <= counter < COUNTER_INVALID:
             raise ValueError(f"{spec.name}: counter {counter} outside 0..14")
-        out = bytearray(8)
-        if not rx_kernel.encode(spec.lay, spec.layf, CRC_TABLE, spec.data_id, 0, len(spec.signals),
-                                np.array([values[n] for n in spec.signals], float), counter, out):
-            raise ValueError(f"{spec.name}: NaN in {dict(values)}")
-        return bytes(out)
+        return self._bound(spec).encode(spec.name, values, counter)
 
-    @staticmethod
-    def quantise_spec(spec: MessageSpec, values: Mapping[str, float]) -> dict[str, float]:
+    def quantise_spec(self, spec: MessageSpec, values: Mapping[str, float]) -> dict[str, float]:
         """What decoding ``encode_spec``'s frame of ``values`` gives, without the
         bytes: each value saturated and rounded to its signal's resolution (the
         raw value fits its bits: checked when the DBC is loaded). The batch
         simulator's bus, which cannot corrupt a frame."""
-        v = np.array([values[n] for n in spec.signals], float)
-        if not rx_kernel.quantise(spec.layf, 0, len(v), v, v):
-            raise ValueError(f"{spec.name}: NaN in {dict(values)}")
-        return spec.values_of(v.tolist())
+        return self._bound(spec).quantise(spec, values)
 
-    @staticmethod
-    def decode_spec(spec: MessageSpec, data: bytes) -> dict[str, float]:
+    def decode_spec(self, spec: MessageSpec, data: bytes) -> dict[str, float]:
         """Signal values of a frame already checked by the caller (no E2E check)."""
         if len(data) != spec.length:
             raise ValueError(f"{spec.name}: {len(data)} bytes, not {spec.length}")
-        out = np.zeros(len(spec.signals))
-        rx_kernel.decode(spec.lay, spec.layf, 0, len(out), bytes(data), out)
-        return spec.values_of(out.tolist())
+        return self._bound(spec).decode(spec, data)
+
+
+class BoundCodec:
+    """The layouts of ``specs`` as one array set with its own work space, bound to
+    the kernels (``rx_kernel.Codec``): one per thread or per port, so no two
+    threads write the same buffer."""
+
+    def __init__(self, specs):
+        sizes = [len(s.signals) for s in specs]
+        self.rows = {s.name: (k, sum(sizes[:k]), s.signals) for k, s in enumerate(specs)}
+        msg = np.array([(s.data_id, sum(sizes[:k]), sizes[k], s.length) for k, s in enumerate(specs)],
+                       np.int64).reshape(-1, len(rx_kernel.MESSAGE_COLUMNS))
+        self.work, self.frame = np.zeros(sum(sizes)), bytearray(8)
+        self.kernel = rx_kernel.Codec(np.concatenate([s.lay for s in specs]), np.concatenate([s.layf for s in specs]),
+                                      msg, CRC_TABLE, self.work, self.frame)
+
+    def put(self, name: str, values) -> tuple[int, int, int]:
+        """``values`` ({signal: DBC value}, or the values in the signals' order) into
+        the work space; (message row, first signal row, signals)."""
+        k, row, signals = self.rows[name]
+        work = self.work
+        if type(values) is dict or isinstance(values, Mapping):
+            for i, sig in enumerate(signals):
+                work[row + i] = values[sig]
+        else:
+            if len(values) != len(signals):
+                raise ValueError(f"{name}: {len(values)} values for {len(signals)} signals")
+            for i, v in enumerate(values):
+                work[row + i] = v
+        return k, row, len(signals)
+
+    def encode(self, name: str, values, counter: int) -> bytes:
+        """The protected frame of ``name`` with ``values`` and ``counter`` (0..14)."""
+        k, _, _ = self.put(name, values)
+        if not self.kernel.encode(k, counter):
+            raise ValueError(f"{name}: NaN in {values}")
+        return bytes(self.frame)
+
+    def quantise(self, spec: MessageSpec, values) -> dict[str, float]:
+        k, row, n = self.put(spec.name, values)
+        if not self.kernel.quantise(k):
+            raise ValueError(f"{spec.name}: NaN in {values}")
+        return spec.values_of(self.work[row:row + n].tolist())
+
+    def decode(self, spec: MessageSpec, data: bytes) -> dict[str, float]:
+        k, row, signals = self.rows[spec.name]
+        self.kernel.decode(k, data)
+        return spec.values_of(self.work[row:row + len(signals)].tolist())

@@ -321,15 +321,20 @@ class Receiver:
         else:
             self._receive(k, data, len(data), t)
 
-    def on_values(self, name: str, values: Mapping[str, float], t: float) -> FrameResult:
+    def on_values(self, name: str, values: Mapping[str, float], t: float, quantise: bool = False) -> FrameResult:
         """A frame of ``name`` that cannot have been corrupted (the batch
         simulator's bus), given as its decoded ``values``: counted, range-checked
-        and accepted as ``on_frame`` accepts a frame that passes the E2E checks."""
+        and accepted as ``on_frame`` accepts a frame that passes the E2E checks.
+        ``quantise``: the values are the sender's, saturated and rounded here
+        as its frame would carry them (``BusCodec.quantise_spec``, in the
+        kernel: no dict between the two)."""
         state = self.states[name]
-        work, row = self.work, state.rows.start
+        work, row, k = self.work, state.rows.start, state.index
         for i, sig in enumerate(state.spec.signals):
             work[row + i] = values[sig]
-        return RESULTS[self.kernel.accept(state.index, t)]
+        if quantise and not self.kernel.quantise(k):
+            raise ValueError(f"{name}: NaN in {values}")
+        return RESULTS[self.kernel.accept(k, t)]
 
     def values(self, name: str) -> dict | None:
         """Last valid values of ``name`` (None before the first valid frame)."""
@@ -347,19 +352,13 @@ class Receiver:
 
 class Transmitter:
     """Alive counters per message; builds protected payloads (``rx_kernel.encode``
-    over the codec's layout, its own work space: one per port, so two threads'
-    ports never share a buffer)."""
+    through its own ``BoundCodec``: one per port, so two threads' ports never
+    share a buffer)."""
 
     def __init__(self, codec: BusCodec):
         self.codec = codec
         self._counters: dict[str, int] = {}
-        specs = codec.messages
-        sizes = [len(s.signals) for s in specs]
-        self._rows = {s.name: (k, sum(sizes[:k]), s.signals) for k, s in enumerate(specs)}
-        msg = np.array([(s.data_id, sum(sizes[:k]), sizes[k], s.length) for k, s in enumerate(specs)], np.int64)
-        self._work, self.frame = np.zeros(sum(sizes)), bytearray(8)
-        self.kernel = K.Codec(np.concatenate([s.lay for s in specs]), np.concatenate([s.layf for s in specs]), msg,
-                              CRC_TABLE, self._work, self.frame)
+        self._bound = codec.bound()
 
     def next_counter(self, name: str) -> int:
         """The alive counter of the next ``name`` frame (0..14, +1 per frame)."""
@@ -370,16 +369,4 @@ class Transmitter:
     def payload(self, name: str, values) -> bytes:
         """The protected payload of ``name`` with ``values``: {signal: DBC value}
         or the values in the message's signal order (a sequence)."""
-        k, row, signals = self._rows[name]
-        work = self._work
-        if type(values) is dict or isinstance(values, Mapping):
-            for i, sig in enumerate(signals):
-                work[row + i] = values[sig]
-        else:
-            if len(values) != len(signals):
-                raise ValueError(f"{name}: {len(values)} values for {len(signals)} signals")
-            for i, v in enumerate(values):
-                work[row + i] = v
-        if not self.kernel.encode(k, self.next_counter(name)):
-            raise ValueError(f"{name}: NaN in {values}")
-        return bytes(self.frame)
+        return self._bound.encode(name, values, self.next_counter(name))

@@ -82,6 +82,7 @@ cdef class Receive:
     cdef double[::1] val, work, factor, fill, inp
     cdef long long max_delta, fail_limit
     cpdef long long receive(self, Py_ssize_t k, const unsigned char[::1] data, Py_ssize_t n, double t) noexcept
+    cpdef bint quantise(self, Py_ssize_t k) noexcept
     cpdef long long accept(self, Py_ssize_t k, double t) noexcept
     cpdef long long health(self, double t) noexcept
     cpdef void inputs(self) noexcept

@@ -388,6 +388,10 @@ class Receive:
         return receive(self.lay, self.layf, self.msg, self.table, self.chk, self.chkf, self.st, self.tim,
                        self.val, self.work, self.max_delta, self.fail_limit, k, data, n, t)
 
+    def quantise(self, k):
+        """Message ``k``'s values in ``work``, quantised in place; False if one is NaN."""
+        return quantise(self.layf, self.msg[k, M_SIG0], self.msg[k, M_NSIG], self.work, self.work)
+
     def accept(self, k, t):
         """``accept`` of message ``k``'s values in ``work``, counted as a frame."""
         self.st[k, S_FRAMES] += 1
