@@ -58,6 +58,8 @@ class BusPort:
         self.fatal_after_s = fatal_after_s
         self.send_timeout = send_timeout          # None: block until sent; 0: never wait (the daemon's loop)
         self.tx = Transmitter(codec)
+        self._frame_ids = {spec.name: spec.frame_id for spec in codec.messages}
+        self._out: dict[int, can.Message] = {}     # frame ID -> the Message sent, its 8 bytes rewritten each time
         self.listeners: list = []
         self.received = 0
         self.echoes = 0
@@ -91,24 +93,7 @@ class BusPort:
                 self._error_since = None          # the read worked (a frame, or nothing waiting)
                 if msg is None:
                     return None
-                if msg.is_error_frame:
-                    self.can.on_error_frame(msg.arbitration_id, msg.data)
-                elif msg.is_remote_frame:
-                    self.remote_frames += 1
-                elif msg.is_extended_id:
-                    self.extended += 1
-                elif msg.arbitration_id in self.own_ids:
-                    sent, data = self._sent[msg.arbitration_id], bytes(msg.data)
-                    if data in sent:
-                        sent.remove(data)
-                        self.echoes += 1
-                    else:
-                        self.foreign += 1
-                else:
-                    self.received += 1
-                    self.can.on_good_frame()
-                    if self.listeners:
-                        self._log(msg, True, t)
+                if self._take(msg, t):
                     return msg
             if end is None:
                 if failed:
@@ -117,6 +102,30 @@ class BusPort:
             remaining = end - time.monotonic()
             if remaining <= 0.0:
                 return None
+
+    def _take(self, msg: can.Message, t: float | None) -> bool:
+        """The filter (the module doc): True for a frame that may be a contract
+        frame; any other is counted here and dropped."""
+        if msg.is_error_frame:
+            self.can.on_error_frame(msg.arbitration_id, msg.data)
+        elif msg.is_remote_frame:
+            self.remote_frames += 1
+        elif msg.is_extended_id:
+            self.extended += 1
+        elif msg.arbitration_id in self.own_ids:
+            sent, data = self._sent[msg.arbitration_id], bytes(msg.data)
+            if data in sent:
+                sent.remove(data)
+                self.echoes += 1
+            else:
+                self.foreign += 1
+        else:
+            self.received += 1
+            self.can.on_good_frame()
+            if self.listeners:
+                self._log(msg, True, t)
+            return True
+        return False
 
     def _receive_error(self, exc: Exception) -> None:
         now = time.monotonic()
@@ -129,23 +138,44 @@ class BusPort:
                                 f"({self.receive_errors} errors): {self.last_receive_error}") from exc
 
     def drain(self, receiver: Receiver, t: float) -> int:
-        """Feed every waiting frame to ``receiver`` at time ``t``; how many."""
+        """Feed every waiting frame to ``receiver`` at time ``t``; how many. (``recv``
+        with no wait, its loop unrolled here: one call less per frame.)"""
         n = 0
+        recv, take, feed = self.bus.recv, self._take, receiver.feed
         while n < MAX_DRAIN:
-            msg = self.recv(0.0, t)
+            try:
+                msg = recv(timeout=0.0)
+            except (can.CanError, OSError) as exc:
+                self._receive_error(exc)
+                break                         # the next cycle polls again
+            self._error_since = None
             if msg is None:
                 break
-            receiver.on_frame(msg.arbitration_id, msg.data, t)
-            n += 1
+            if take(msg, t):
+                feed(msg.arbitration_id, msg.data, t)
+                n += 1
         return n
 
     # --- send --------------------------------------------------------------------
     def send(self, name: str, values, t: float | None = None) -> bool:
-        """Send contract message ``name`` with ``values`` (DBC units), E2E protected."""
-        return self.send_frame(self.codec.spec(name).frame_id, self.tx.payload(name, values), t)
+        """Send contract message ``name`` with ``values`` (DBC units: {signal:
+        value}, or the values in the message's signal order), E2E protected."""
+        frame_id = self._frame_ids.get(name)
+        if frame_id is None:
+            frame_id = self.codec.spec(name).frame_id      # raises the contract's error for an unknown name
+        return self.send_frame(frame_id, self.tx.payload(name, values), t)
 
     def send_frame(self, frame_id: int, data: bytes, t: float | None = None) -> bool:
-        msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+        """Put an 8-byte standard frame out. Without listeners one ``can.Message``
+        per ID is kept and its bytes rewritten (python-can's transports copy or
+        pack the message in ``send``; a listener may keep it, so it gets its own)."""
+        msg = self._out.get(frame_id) if len(data) == 8 and not self.listeners else None
+        if msg is None:
+            msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
+            if len(data) == 8 and not self.listeners:
+                self._out[frame_id] = msg
+        else:
+            msg.data[:] = data
         try:
             self.bus.send(msg, timeout=self.send_timeout)
         except can.CanError:
