@@ -160,8 +160,6 @@ if (len(CAUSES) != L.N_CAUSES or CAUSES.index(ESTIMATOR) != L.B_ESTIMATOR or CAU
         or len(MODES) != L.N_RUNGS or max(_C.fault_bits.values()) >= 1 << 32):
     raise ImportError("palsctl.safety_kernel's layout does not match the contract's messages, modes or faults")
 _WATCHED_BITS = tuple((message, int(Fault[name]), 1 << k) for k, (message, name) in enumerate(WATCHED.items()))
-_WATCHED = {message: (k, fault, bit) for k, (message, fault, bit) in enumerate(_WATCHED_BITS)}
-_ALL_WATCHED = (1 << len(WATCHED)) - 1
 _INPUT_RANGE, _MODE_REJECTED = int(Fault.INPUT_RANGE), int(Fault.MODE_REJECTED)
 _CAN_FLAGS = {CAN_PASSIVE: L.IN_CAN_PASSIVE, CAN_BUS_OFF: L.IN_CAN_BUS_OFF}
 _LOW32 = (1 << 32) - 1
@@ -540,28 +538,20 @@ class Supervisor:
         inputs (``CornerMonitor.update``; ``actuator_faults`` is their OR)."""
         faults = 0                                # Fault bits (an int inside the cycle; a Fault out)
         lost = 0                                  # the watched messages not valid (the kernel's cause bits)
-        found = 0                                 # ... and in the report
-        crc = counter = 0                         # the report's error counts (Health's totals, in the one pass)
+        crc, counter = health.crc_errors, health.counter_errors     # the report's totals, every message
         last = self._last_range
-        for name, m in health.messages.items():
-            crc += m.crc_errors
-            counter += m.counter_errors
-            watched = _WATCHED.get(name)
-            if watched is not None:
-                k, fault, bit = watched
-                found |= bit
-                if not m.valid:
-                    faults |= fault
-                    lost |= bit
-                r = m.range_errors
-                if r > last[k]:
-                    faults |= _INPUT_RANGE
-                last[k] = r
-        if found != _ALL_WATCHED:                 # deny by default: missing from the report is invalid
-            for name, fault, bit in _WATCHED_BITS:
-                if not found & bit:
-                    faults |= fault
-                    lost |= bit
+        for k, (name, fault, bit) in enumerate(_WATCHED_BITS):
+            if name not in health:                # deny by default: missing from the report is invalid
+                faults |= fault
+                lost |= bit
+                continue
+            if not health.is_valid(name):
+                faults |= fault
+                lost |= bit
+            r = health.range_errors_of(name)
+            if r > last[k]:
+                faults |= _INPUT_RANGE
+            last[k] = r
         if self._rejected:
             faults |= _MODE_REJECTED
             self._rejected = False

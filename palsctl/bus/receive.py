@@ -195,6 +195,10 @@ class Health:
         self.invalid_mask, self.crc_errors, self.counter_errors, self.range_errors = summary[:H_FLAGS]
         self._summary, self._times, self._messages = summary, times, None
 
+    def __contains__(self, name: str) -> bool:
+        """``name`` is one of the messages this health reports on."""
+        return name in self._index
+
     def is_valid(self, name: str) -> bool:
         """``name`` is expected, fresh and from a trusted counter sequence."""
         i = self._index.get(name)
