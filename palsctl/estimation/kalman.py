@@ -62,6 +62,7 @@ to each other.
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 
@@ -119,6 +120,8 @@ class AccelerationKF:
                                            self.meas_cov, self.H, self._z, facts.cornering_stiffness_front,
                                            facts.cornering_stiffness_rear, facts.mass)
         self._cycle, self._discretise = self._kernel.cycle, self._kernel.discretise
+        # the kernels as the interpreter runs them (numpy scalars: an overflow warns, so update() silences it)
+        self._interpreted = isinstance(kalman_kernel.cycle, types.FunctionType)
         if compiled:        # numba's compilation of the same kernels over the same arrays (none if the extension is built)
             cycle = compile_kernel(kalman_kernel.cycle, (kalman_kernel.spd_inverse,))
             if cycle is not kalman_kernel.cycle:
@@ -126,6 +129,7 @@ class AccelerationKF:
                 discretise = compile_kernel(kalman_kernel.discretise)
                 self._cycle = lambda v, dt: cycle(v, dt, k.cf, k.cr, k.mass, *arrays)
                 self._discretise = lambda dt: discretise(dt, k.A, k.B, k.F, k.G, k.FP, k.T)
+                self._interpreted = False
         self._key = None
         self.reset()
 
@@ -169,15 +173,21 @@ class AccelerationKF:
             self._key = (v, dt)
 
     def lateral(self) -> float:
+        """The estimated lateral acceleration ay [m/s^2] (a Python float)."""
         x, f = self.x, self.f
-        return (f.cornering_stiffness_front * x[AF] + f.cornering_stiffness_rear * x[AR]) / f.mass + x[DY]
+        return (f.cornering_stiffness_front * x.item(AF) + f.cornering_stiffness_rear * x.item(AR)) / f.mass \
+            + x.item(DY)
 
     def update(self, m, t: float) -> tuple[float, float]:
         """One predict/update with the cycle's inputs; returns (ax, ay) [m/s^2]
         (NaN, and a reset, if the filter diverged: absurd inputs such as a car on
-        its roof overflow it, which is reported through ``healthy``, not warnings)."""
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            return self._update(m, t)
+        its roof overflow it, which is reported through ``healthy``, not warnings).
+        Compiled, the kernels' arithmetic is C's (nothing warns) and this side
+        reads Python floats; interpreted, numpy's scalar warnings are silenced."""
+        if self._interpreted:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                return self._update(m, t)
+        return self._update(m, t)
 
     def _update(self, m, t: float) -> tuple[float, float]:
         dt = self.dt if self.t_last is None else min(max(t - self.t_last, 1e-4), 0.05)
@@ -194,9 +204,10 @@ class AccelerationKF:
         u[0] = m.steering_wheel_angle / self.inputs.f.steering_ratio
         u[1] = self.inputs.longitudinal(m.throttle, m.brake, v)
         z[0], z[1], z[2], z[3] = m.yaw_rate, ay_imu, ax_imu, v
-        self.meas_cov[3, 3] = (R_STD[3] + SPEED_NOISE_PER_AX2 * ax_imu * ax_imu) ** 2
+        e = R_STD[3] + SPEED_NOISE_PER_AX2 * ax_imu * ax_imu
+        self.meas_cov[3, 3] = e * e          # (a product: a float's ** raises OverflowError where * gives inf)
         d2 = self._cycle(v, dt)
-        ax, ay = float(x[AX]), float(self.lateral())     # Python floats: numpy scalars slow the callers
+        ax, ay = x.item(AX), self.lateral()     # Python floats: numpy scalars slow the callers
         if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(d2)):
             self.reset()
             self._settled_at = t + self.settle_time

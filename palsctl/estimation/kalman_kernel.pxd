@@ -2,6 +2,7 @@
 # .py, which stays plain Python; setup.py compiles the pair at wheel build).
 # Arrays: C-contiguous float64 memoryviews; indices and sums: C scalars.
 import cython
+cimport libc.math as math       # math.sqrt: C's, not a Python call
 
 # (the module's constants stay Python objects: kalman.py imports them)
 

@@ -30,6 +30,7 @@ VY, R, AF, AR, DY, DR, AYM, RM, AX, DX, AXM, VX, BAX = range(13)
 VX_NOISE_PER_VR = 0.1     # extra vx noise density per m/s^2 of v r (unknown vy r)
 AX_TRANSIENT = 0.1        # [m/s^2] pedal-map step above which ax's process noise grows, tuned
 AY_LINEAR = 2.0           # [m/s^2] scale of the model-error noise's growth with |ay|, tuned
+NAN = float("nan")        # (compiled, ``math`` is C's libm, which has sqrt but no nan)
 
 
 def spd_inverse(S, M, SI):
@@ -148,8 +149,8 @@ def cycle(v, dt, cf, cr, mass, x, P, F, G, u, q_density, meas_cov, H, z, xp, Pp,
             S[i, j] = s
     if not spd_inverse(S, M, SI):
         for i in range(n):
-            x[i] = math.nan
-        return math.nan
+            x[i] = NAN
+        return NAN
     for i in range(n):                      # K = PHT SI; x = xp + K y
         s = xp[i]
         for j in range(nz):
