@@ -21,11 +21,12 @@ from palsctl.contract import contract as default_contract
 from .vehicle import layout as L
 from .scenarios.driver import Observation
 from .errors import DivergenceError, InputError
-from .vehicle.events import Interval, RolloverDetector, lift_events
+from .vehicle.events import Interval, RolloverDetector, lift_events, rolls_over
 from .vehicle.faults import HEALTHY, ActuatorSetup
 from .vehicle.health_report import ActuatorHealthReport
+from .vehicle.model import advance
 from .vehicle.params import Vehicle
-from .vehicle.plant import PLANT_DT, Plant
+from .vehicle.plant import PLANT_DT, Plant, apply_inputs
 from .vehicle.sensors import SensorModel
 
 _C4 = [c.lower() for c in L.CORNERS]
@@ -85,6 +86,27 @@ def _fill_row(row, t, x, aux, act, p, u, t_cmd):
         row[_PA + i] = max(0.0, -aux[L.O_PMECH + i])
         row[_PL + i] = aux[L.O_PLOSS + i]
         row[_MODE + i] = aux[L.O_MODE + i]
+
+
+@njit(cache=True, error_model="numpy")
+def _period(x, act, p, u, t_cmd, aux, data, k, t, steer, throttle, brake, t0, t1, t2, t3, limits, dt,
+            n_steps, stop_on_rollover):
+    """One control period of ``simulate`` after the driver and the controller,
+    compiled: the plant's inputs (``apply_inputs``), the log row ``data[k]`` at
+    time ``t`` [s], the rollover check (``limits``: the RolloverDetector's), then
+    ``n_steps`` plant steps of ``dt`` [s] (none if it rolled over and
+    ``stop_on_rollover``). Returns (inputs accepted, rolled over, steps done,
+    and the robot driver's next observation: vx [m/s], yaw rate [rad/s], roll
+    rate [rad/s], lateral acceleration [m/s^2]); refused inputs change nothing."""
+    if not apply_inputs(u, t_cmd, steer, throttle, brake, t0, t1, t2, t3):
+        return False, False, 0, 0.0, 0.0, 0.0, 0.0
+    _fill_row(data[k], t, x, aux, act, p, u, t_cmd)
+    lifted = (aux[L.O_FZ] <= 0 and aux[L.O_FZ + 2] <= 0) or (aux[L.O_FZ + 1] <= 0 and aux[L.O_FZ + 3] <= 0)
+    rolled = rolls_over(limits, x[L.PHI], x[L.DPHI], lifted)
+    done = 0
+    if n_steps > 0 and not (rolled and stop_on_rollover):
+        done = advance(x, act, p, u, t_cmd, dt, n_steps, aux)
+    return True, rolled, done, x[L.VX], x[L.R], x[L.DPHI], aux[L.O_AY]
 
 
 @dataclass
@@ -204,29 +226,36 @@ def simulate(vehicle: Vehicle, manoeuvre, controller=None, *, dt: float = PLANT_
     meta = {"dt": dt, "control_period": control_period, "actuator_model": actuator_model,
             "seed": seed, "sensors": sensors, "actuators": actuators}
     wall0 = time.perf_counter()
+    obs = Observation(float(x[L.VX]), float(x[L.R]), float(x[L.DPHI]), float(aux[L.O_AY]))
+    act, p, u, t_cmd, limits = plant.act, plant.p, plant.u, plant.t_cmd, rollover.limits
     for k in range(n):
         t = k * control_period
-        cmd = program.command(t, Observation(x[L.VX], x[L.R], x[L.DPHI], aux[L.O_AY]))
+        cmd = program.command(t, obs)
+        steer, throttle, brake = cmd.steer, cmd.throttle, cmd.brake
         torque = zero
         if controller is not None:
-            meas = sense.sample(plant, cmd.steer, cmd.throttle, cmd.brake)
-            torque = _torques(controller.update(meas, t))
-        plant.set_inputs(cmd.steer, cmd.throttle, cmd.brake, torque)
-        _fill_row(data[k], t, x, aux, plant.act, plant.p, plant.u, plant.t_cmd)
-        lifted = (aux[L.O_FZ] <= 0 and aux[L.O_FZ + 2] <= 0) or (aux[L.O_FZ + 1] <= 0 and aux[L.O_FZ + 3] <= 0)
-        if rollover.check(x[L.PHI], x[L.DPHI], lifted):
+            torque = _torques(controller.update(sense.sample(plant, steer, throttle, brake), t))
+        n_steps = 0 if k == n - 1 else n_sub
+        if n_steps:
+            plant.start_due_faults()
+        ok, rolled_now, done, *next_obs = _period(x, act, p, u, t_cmd, aux, data, k, t, steer, throttle, brake,
+                                                  *torque, limits, dt, n_steps, stop_on_rollover)
+        if not ok:
+            plant.refuse_inputs(steer, throttle, brake, torque)
+        if rolled_now:
             rolled, t_roll = True, t
             if stop_on_rollover:
                 k_end = k + 1
                 break
-        if k == n - 1:
+        if not n_steps:
             break
         try:
-            plant.step(n_sub)
+            plant.advanced(done, n_steps)
         except DivergenceError as exc:
             partial = _result(vehicle, manoeuvre, controller, data[:k + 1], rolled, t_roll, wall0,
                               dict(meta, diverged_at=exc.t))
             raise DivergenceError(f"{manoeuvre.name}: {exc}", exc.t, result=partial) from None
+        obs = Observation(*next_obs)
         if progress is not None and k % 500 == 0:
             progress(k / n)
     if progress is not None:

@@ -9,14 +9,14 @@ sees the controller. Each manoeuvre (``manoeuvres``) hands the runner a small
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from ..vehicle.params import Vehicle
 
 
-@dataclass(frozen=True)
-class Observation:
-    """What the robot driver measures (truth), SI units."""
+class Observation(NamedTuple):
+    """What the robot driver measures (truth), SI units. A named tuple: one
+    is built every control period."""
 
     speed: float        # forward speed [m/s]
     yaw_rate: float     # [rad/s]
@@ -24,8 +24,9 @@ class Observation:
     lateral_acceleration: float  # [m/s^2]
 
 
-@dataclass(frozen=True)
-class DriverCommand:
+class DriverCommand(NamedTuple):
+    """The robot driver's command for one control period."""
+
     steer: float        # steering-wheel angle [rad]
     throttle: float     # 0..1
     brake: float        # 0..1

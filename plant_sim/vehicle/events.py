@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .params import Vehicle
 
@@ -79,6 +80,27 @@ def lift_events(t: np.ndarray, fz: np.ndarray, lift_height: np.ndarray) -> list[
     return sorted(ev, key=lambda e: e.start)
 
 
+# RolloverDetector.limits: its constants, packed for ``rolls_over``
+TIP_ANGLE, LEVER, INERTIA, MASS = 0, 1, 2, 3
+
+
+@njit(cache=True, error_model="numpy")
+def rolls_over(limits, roll, roll_rate, two_wheel_lift):
+    """The rollover criterion (see module doc) for roll [rad], roll rate [rad/s]
+    and whether one side's two wheels are off the ground; ``limits`` is a
+    ``RolloverDetector``'s (tip angle [rad], lever [m], roll inertia about the
+    contact line [kg m^2], mass [kg]). Compiled: the batch loop's period kernel
+    calls it between plant steps."""
+    tip_angle = limits[TIP_ANGLE]
+    if abs(roll) >= tip_angle:
+        return True
+    if not two_wheel_lift or roll * roll_rate <= 0.0:
+        return False
+    # CG rise from now to the tip point about the outer contact line
+    rise = limits[LEVER] * (1.0 - math.cos(tip_angle - abs(roll)))
+    return 0.5 * limits[INERTIA] * roll_rate**2 >= limits[MASS] * G * rise
+
+
 class RolloverDetector:
     """Per-sample rollover check (see module doc)."""
 
@@ -93,15 +115,10 @@ class RolloverDetector:
         # roll inertia of the whole car about the contact line
         self.inertia = c.roll_inertia + m * self.lever**2
         self.m = m
+        self.limits = np.array([self.tip_angle, self.lever, self.inertia, self.m])
 
     def check(self, roll: float, roll_rate: float, two_wheel_lift: bool) -> bool:
-        if abs(roll) >= self.tip_angle:
-            return True
-        if not two_wheel_lift or roll * roll_rate <= 0.0:
-            return False
-        # CG rise from now to the tip point about the outer contact line
-        rise = self.lever * (1.0 - math.cos(self.tip_angle - abs(roll)))
-        return 0.5 * self.inertia * roll_rate**2 >= self.m * G * rise
+        return bool(rolls_over(self.limits, float(roll), float(roll_rate), bool(two_wheel_lift)))
 
 
 class Outcome(enum.Enum):

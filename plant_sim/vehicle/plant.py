@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import numpy as np
+from numba import njit
 
 from . import layout as L
 from ..errors import DivergenceError, InputError
@@ -323,7 +324,9 @@ class Plant:
                 mode = fail_safe_or_run
             act[i, L.A_MODE] = mode
 
-    def _start_due_faults(self) -> None:
+    def start_due_faults(self) -> None:
+        """Put in force the injected faults whose start time has come (before
+        every advance: ``step`` does it, as does a caller of ``advance``)."""
         started = False
         while self._pending and self._pending[0].start <= self.t + 1e-9:
             fault = self._pending.pop(0)
@@ -337,14 +340,14 @@ class Plant:
         """Driver inputs (steering-wheel angle [rad], pedals 0..1) and the four LSS
         torque commands [N m]. Non-finite values are refused."""
         t0, t1, t2, t3 = torque_cmd
-        if not math.isfinite(steer_sw + throttle + brake + t0 + t1 + t2 + t3):
-            raise InputError(f"non-finite plant input: steer={steer_sw}, throttle={throttle}, "
-                             f"brake={brake}, torque_cmd={tuple(torque_cmd)}")
-        self.u[L.U_STEER] = steer_sw
-        self.u[L.U_THROTTLE] = min(max(throttle, 0.0), 1.0)
-        self.u[L.U_BRAKE] = min(max(brake, 0.0), 1.0)
-        tc = self.t_cmd
-        tc[0], tc[1], tc[2], tc[3] = t0, t1, t2, t3
+        if not apply_inputs(self.u, self.t_cmd, steer_sw, throttle, brake, t0, t1, t2, t3):
+            self.refuse_inputs(steer_sw, throttle, brake, torque_cmd)
+
+    @staticmethod
+    def refuse_inputs(steer_sw, throttle, brake, torque_cmd) -> None:
+        """Raise the refusal of inputs ``apply_inputs`` found non-finite."""
+        raise InputError(f"non-finite plant input: steer={steer_sw}, throttle={throttle}, "
+                         f"brake={brake}, torque_cmd={tuple(torque_cmd)}")
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` plant steps; raise DivergenceError if the compiled
@@ -352,14 +355,45 @@ class Plant:
         state and ``t`` are then those of the last good step. A blow-up of the
         integrator within a control period is finite for a step or two, and must
         not be read as a rollover or a torque."""
-        if self._pending:
-            self._start_due_faults()
-        done = advance(self.x, self.act, self.p, self.u, self.t_cmd, self.dt, n, self.aux)
+        self.start_due_faults()
+        self.advanced(advance(self.x, self.act, self.p, self.u, self.t_cmd, self.dt, n, self.aux), n)
+
+    def advanced(self, done: int, n: int) -> None:
+        """Account ``done`` good steps of the ``n`` that ``advance`` was asked
+        for (``t``); raise DivergenceError if it stopped short."""
         self.t += done * self.dt
         if done < n:
             raise DivergenceError(
                 f"state diverged near t = {self.t:.4f} s (last good state kept; "
                 f"roll={math.degrees(self.x[L.PHI]):.1f} deg, vx={self.x[L.VX]:.2f} m/s)", self.t)
+
+
+@njit(cache=True, error_model="numpy")
+def apply_inputs(u, t_cmd, steer_sw, throttle, brake, t0, t1, t2, t3):
+    """Write the driver inputs (pedals clipped to 0..1, as Python's
+    ``min(max(v, 0.0), 1.0)``) into ``u`` and the torque commands [N m] into
+    ``t_cmd``; False, and nothing written, if any value is not finite."""
+    if not math.isfinite(steer_sw + throttle + brake + t0 + t1 + t2 + t3):
+        return False
+    u[L.U_STEER] = steer_sw
+    u[L.U_THROTTLE] = _clip01(throttle)
+    u[L.U_BRAKE] = _clip01(brake)
+    t_cmd[0] = t0
+    t_cmd[1] = t1
+    t_cmd[2] = t2
+    t_cmd[3] = t3
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _clip01(v):
+    """``min(max(v, 0.0), 1.0)`` with Python's choices (the first argument
+    unless the second is strictly beyond it: -0.0 stays -0.0)."""
+    if 0.0 > v:
+        v = 0.0
+    if 1.0 < v:
+        v = 1.0
+    return v
 
 
 def mechanical_energy(p: np.ndarray, x: np.ndarray) -> float:
