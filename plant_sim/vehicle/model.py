@@ -50,11 +50,24 @@ from .tyre import (damped_slips, lateral_carcass_stiffness, magic_formula, pneum
                    vertical_force)
 
 
+# rhs's per-corner scratch: compression, its rate, the tyre forces (yaw frame) and
+# loads, four slots each (``rhs_work``'s length)
+W_S, W_SDOT, W_FX, W_FY, W_FZ = 0, 4, 8, 12, 16
+N_RHS_WORK = 20
+
+
 @njit(cache=True, error_model="numpy")
 def rhs(x, u, t_lss, p, dx, aux):
     """Time derivative of the vehicle state ``x`` into ``dx``; forces and
     accelerations into ``aux`` (layout O_*). ``u`` = steering-wheel angle [rad],
     throttle, brake (0..1); ``t_lss`` = 4 applied actuator torques [N m]."""
+    rhs_work(x, u, t_lss, p, dx, aux, np.empty(N_RHS_WORK))
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_work(x, u, t_lss, p, dx, aux, work):
+    """``rhs`` with its scratch ``work`` (N_RHS_WORK floats) given: the
+    integrator calls it four times a step without allocating."""
     g = p[P_G]
     ms = p[P_MS]
     vx = x[VX]
@@ -70,17 +83,17 @@ def rhs(x, u, t_lss, p, dx, aux):
     omega_mean = 0.25 * (x[OMEGA] + x[OMEGA + 1] + x[OMEGA + 2] + x[OMEGA + 3])
     t_drive = drive_torque_total(p, u[U_THROTTLE], omega_mean)
 
-    ss = np.empty(4)
-    sds = np.empty(4)
+    ss = work[W_S:W_S + 4]
+    sds = work[W_SDOT:W_SDOT + 4]
     for i in range(4):
         ss[i], sds[i] = travel(p, x, i, sphi, cphi, sth, cth, dphi, dth)
 
     # tyres: forces in the yaw frame, slip relaxation, wheel spin; the front wheels
     # steer by the steering wheel less the compliance under their aligning moments
     delta_mean = 0.0
-    fxs = np.empty(4)
-    fys = np.empty(4)
-    fzs = np.empty(4)
+    fxs = work[W_FX:W_FX + 4]
+    fys = work[W_FY:W_FY + 4]
+    fzs = work[W_FZ:W_FZ + 4]
     sum_fx = 0.0
     sum_fy = 0.0
     mz = 0.0
@@ -152,7 +165,7 @@ def rhs(x, u, t_lss, p, dx, aux):
         aux[O_S + i] = s
         aux[O_DS + i] = sdot
         aux[O_FPALS + i] = f_pals
-        aux[O_ROCKER_RATE + i] = -b * sdot
+        aux[O_ROCKER_RATE + i] = rocker_rate(p, s, sdot)
         aux[O_FZ + i] = fzs[i]
         aux[O_FX + i] = fxs[i]
         aux[O_FY + i] = fys[i]
@@ -176,24 +189,47 @@ def rhs(x, u, t_lss, p, dx, aux):
 
 
 @njit(cache=True, error_model="numpy")
-def rk4_step(x, u, t_lss, p, dt, aux):
-    """One classical Runge-Kutta step of the vehicle state, in place."""
+def rocker_rate(p, s, sdot):
+    """The rocker's angular rate [rad/s] at compression ``s`` [m] and its rate
+    ``sdot`` [m/s]: the leverage's work balance (f_pals = beta t_lss on the
+    strut, so the rocker turns at -beta sdot)."""
+    return -beta(p, s) * sdot
+
+
+@njit(cache=True, error_model="numpy")
+def rocker_rates(p, x, out):
+    """The four rocker rates [rad/s] at state ``x`` into ``out``: the values
+    ``rhs`` writes to aux[O_ROCKER_RATE:], without the rest of ``rhs``."""
+    cphi = math.cos(x[PHI])
+    sphi = math.sin(x[PHI])
+    cth = math.cos(x[THETA])
+    sth = math.sin(x[THETA])
+    for i in range(4):
+        s, sdot = travel(p, x, i, sphi, cphi, sth, cth, x[DPHI], x[DTHETA])
+        out[i] = rocker_rate(p, s, sdot)
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_step(x, u, t_lss, p, dt, aux, stages, work):
+    """One classical Runge-Kutta step of the vehicle state, in place;
+    ``stages`` [5, N_STATE] (k1..k4 and the stage state) and ``work``
+    (``rhs_work``'s) are scratch."""
     n = x.shape[0]
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    tmp = np.empty(n)
-    rhs(x, u, t_lss, p, k1, aux)
+    k1 = stages[0]
+    k2 = stages[1]
+    k3 = stages[2]
+    k4 = stages[3]
+    tmp = stages[4]
+    rhs_work(x, u, t_lss, p, k1, aux, work)
     for j in range(n):
         tmp[j] = x[j] + 0.5 * dt * k1[j]
-    rhs(tmp, u, t_lss, p, k2, aux)
+    rhs_work(tmp, u, t_lss, p, k2, aux, work)
     for j in range(n):
         tmp[j] = x[j] + 0.5 * dt * k2[j]
-    rhs(tmp, u, t_lss, p, k3, aux)
+    rhs_work(tmp, u, t_lss, p, k3, aux, work)
     for j in range(n):
         tmp[j] = x[j] + dt * k3[j]
-    rhs(tmp, u, t_lss, p, k4, aux)
+    rhs_work(tmp, u, t_lss, p, k4, aux, work)
     for j in range(n):
         x[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
@@ -232,21 +268,21 @@ def advance(x, act, p, u, t_cmd, dt, n_steps, aux):
     dx = np.empty(x.shape[0])
     backup = x.copy()
     act_backup = act.copy()
+    stages = np.empty((5, x.shape[0]))
+    work = np.empty(N_RHS_WORK)
     done = 0
     for _ in range(n_steps):
-        rhs(x, u, t_lss, p, dx, aux)       # for the rocker rates at the step start
-        for i in range(4):
-            rocker[i] = aux[O_ROCKER_RATE + i]
+        rocker_rates(p, x, rocker)          # at the step start
         backup[:] = x
         act_backup[:, :] = act
         actuator_step(p, act, t_cmd, rocker, dt, t_lss, aux)
-        rk4_step(x, u, t_lss, p, dt, aux)
+        rk4_step(x, u, t_lss, p, dt, aux, stages, work)
         if not physical(x, act):
             x[:] = backup
             act[:, :] = act_backup
             break
         done += 1
-    rhs(x, u, t_lss, p, dx, aux)
+    rhs_work(x, u, t_lss, p, dx, aux, work)
     for i in range(4):
         aux[O_PMECH + i] = t_lss[i] * aux[O_ROCKER_RATE + i]
     return done
