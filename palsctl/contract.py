@@ -181,6 +181,10 @@ class Contract:
             if sig not in spec.signals:
                 raise BusContractError(f"{message}.{sig}: not in the DBC (plausibility in time)")
             self.steps.setdefault(message, {})[sig] = rate * spec.period
+        # message -> ((signal, ControllerInputs field, SI per DBC unit), ...): to_bus's plan
+        self._bus_fields: dict[str, tuple[tuple[str, str, float], ...]] = {}
+        for m in self.input_messages:
+            self._bus_fields[m] = tuple((s.signal, s.field, s.factor) for s in self.inputs if s.message == m)
 
     def _input(self, field: str, message: str, signal: str) -> InputSignal:
         spec = self.codec.spec(message)
@@ -218,10 +222,12 @@ class Contract:
     def to_bus(self, m) -> dict[str, dict[str, float]]:
         """SI inputs (any object with the ControllerInputs fields) -> {message:
         {signal: value in DBC units}}, for the senders of the sensor set."""
-        out: dict = {}
-        for s in self.inputs:
-            out.setdefault(s.message, {})[s.signal] = getattr(m, s.field) / s.factor
-        return out
+        return {message: self.message_to_bus(message, m) for message in self._bus_fields}
+
+    def message_to_bus(self, message: str, m) -> dict[str, float]:
+        """``to_bus(m)[message]`` alone (the batch simulator builds only the
+        messages due in a period)."""
+        return {signal: getattr(m, field) / factor for signal, field, factor in self._bus_fields[message]}
 
     def torque_values(self, torque) -> dict[str, float]:
         """Four corner torques [N m] -> Rocker_Torque_Cmd's signal values."""

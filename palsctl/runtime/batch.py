@@ -38,6 +38,7 @@ extra): the same functions the daemon interprets, to 1e-9 of each other
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from ..config import Config
 from ..contract import contract as default_contract
@@ -61,7 +62,7 @@ class BatchController:
         self.reader = InputReader(config, c)
         codec = c.codec
         self._send = tuple(s for s in codec.messages if "PLANT" in s.senders and "PALSCTL" in s.receivers)
-        self._due = {s.name: 0.0 for s in self._send}
+        self._due = [0.0] * len(self._send)     # per message of _send: the next frame's time [s]
         self._quantise = codec.quantise_spec
         self._health = {sig: (0 if sig.startswith("Fault") else AMBIENT_C)
                         for sig in codec.spec("Actuator_Health").signals}
@@ -95,16 +96,16 @@ class BatchController:
         ``can_state``, ``overruns``, ``requests``: as the daemon's loop passes
         them (``StepInputs``; the studies' scripts)."""
         c = self.contract
-        values = c.to_bus(m)
         rx = self.reader.rx
-        for spec in self._send:
-            if t + GRID_EPS >= self._due[spec.name]:
-                while self._due[spec.name] <= t + GRID_EPS:
-                    self._due[spec.name] += spec.period
-                if spec.name == "Actuator_Health":
-                    values[spec.name] = self._actuator_health(t)
-                if t < self.withheld.get(spec.name, float("inf")):
-                    rx.on_values(spec.name, self._quantise(spec, values[spec.name]), t)
+        due = self._due
+        for i, spec in enumerate(self._send):
+            if t + GRID_EPS >= due[i]:
+                while due[i] <= t + GRID_EPS:
+                    due[i] += spec.period
+                name = spec.name
+                values = self._actuator_health(t) if name == "Actuator_Health" else c.message_to_bus(name, m)
+                if t < self.withheld.get(name, math.inf):
+                    rx.on_values(name, self._quantise(spec, values), t)
         dt = self.step.period if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         return self.step(self.reader.read(t, dt, can_state, 0, overruns, requests)).torque
