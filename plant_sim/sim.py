@@ -155,10 +155,11 @@ class Result:
 
 def _torques(out) -> tuple:
     total = getattr(out, "total", out)
-    vals = tuple(float(v) for v in total)
+    vals = tuple(map(float, total))
     if len(vals) != 4:
         raise InputError(f"controller returned {len(vals)} torques, expected 4")
-    if not all(math.isfinite(v) for v in vals):
+    t0, t1, t2, t3 = vals
+    if not (math.isfinite(t0) and math.isfinite(t1) and math.isfinite(t2) and math.isfinite(t3)):
         raise InputError(f"controller returned a non-finite torque command {vals}")
     return vals
 

@@ -98,6 +98,15 @@ def _truth(x, aux, p, steer, steer_rate, throttle, brake, y):
 
 
 @njit(cache=True, error_model="numpy")
+def _sample(x, aux, p, steer, steer_rate, throttle, brake, y, draw, bias, noise, alpha, filtered, buffer, head,
+            delay, out):
+    """One sample: the truth from the plant's state into ``y``, then through the
+    sensors (``_update``) into ``out``; one compiled call a control period."""
+    _truth(x, aux, p, steer, steer_rate, throttle, brake, y)
+    _update(y, draw, bias, noise, alpha, filtered, buffer, head, delay, out)
+
+
+@njit(cache=True, error_model="numpy")
 def _update(y, draw, bias, noise, alpha, filtered, buffer, head, delay, out):
     n = y.shape[0]
     depth = buffer.shape[0]
@@ -160,15 +169,15 @@ class SensorModel:
     def sample(self, plant, steer: float, throttle: float, brake: float) -> Measurements:
         rate = 0.0 if self._prev_steer is None else (steer - self._prev_steer) / self.dt
         self._prev_steer = steer
-        _truth(plant.x, plant.aux, plant.p, steer, rate, throttle, brake, self._truth)
         if self.filtered is None:               # start the filters and delays settled
+            _truth(plant.x, plant.aux, plant.p, steer, rate, throttle, brake, self._truth)
             self.filtered = self._truth + self.bias
             self.buffer[:] = self.filtered
         if self._k == self._BLOCK:
             self._draws = self._rng.standard_normal((self._BLOCK, N_CHANNELS))
             self._k = 0
         self.head = (self.head + 1) % self.buffer.shape[0]
-        _update(self._truth, self._draws[self._k], self.bias, self.noise, self.alpha,
-                self.filtered, self.buffer, self.head, self.delay, self._out)
+        _sample(plant.x, plant.aux, plant.p, steer, rate, throttle, brake, self._truth, self._draws[self._k],
+                self.bias, self.noise, self.alpha, self.filtered, self.buffer, self.head, self.delay, self._out)
         self._k += 1
         return Measurements._make(self._out.tolist())
