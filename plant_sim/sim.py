@@ -90,12 +90,12 @@ def _fill_row(row, t, x, aux, act, p, u, t_cmd):
 
 @njit(cache=True, error_model="numpy")
 def _period(x, act, p, u, t_cmd, aux, data, k, t, steer, throttle, brake, t0, t1, t2, t3, limits, dt,
-            n_steps, stop_on_rollover):
+            n_steps):
     """One control period of ``simulate`` after the driver and the controller,
     compiled: the plant's inputs (``apply_inputs``), the log row ``data[k]`` at
     time ``t`` [s], the rollover check (``limits``: the RolloverDetector's), then
-    ``n_steps`` plant steps of ``dt`` [s] (none if it rolled over and
-    ``stop_on_rollover``). Returns (inputs accepted, rolled over, steps done,
+    ``n_steps`` plant steps of ``dt`` [s] (the caller asks for none after
+    the last row; after a rollover that ends the run it drops them). Returns (inputs accepted, rolled over, steps done,
     and the robot driver's next observation: vx [m/s], yaw rate [rad/s], roll
     rate [rad/s], lateral acceleration [m/s^2]); refused inputs change nothing."""
     if not apply_inputs(u, t_cmd, steer, throttle, brake, t0, t1, t2, t3):
@@ -103,9 +103,7 @@ def _period(x, act, p, u, t_cmd, aux, data, k, t, steer, throttle, brake, t0, t1
     _fill_row(data[k], t, x, aux, act, p, u, t_cmd)
     lifted = (aux[L.O_FZ] <= 0 and aux[L.O_FZ + 2] <= 0) or (aux[L.O_FZ + 1] <= 0 and aux[L.O_FZ + 3] <= 0)
     rolled = rolls_over(limits, x[L.PHI], x[L.DPHI], lifted)
-    done = 0
-    if n_steps > 0 and not (rolled and stop_on_rollover):
-        done = advance(x, act, p, u, t_cmd, dt, n_steps, aux)
+    done = advance(x, act, p, u, t_cmd, dt, n_steps, aux) if n_steps > 0 else 0
     return True, rolled, done, x[L.VX], x[L.R], x[L.DPHI], aux[L.O_AY]
 
 
@@ -240,7 +238,7 @@ def simulate(vehicle: Vehicle, manoeuvre, controller=None, *, dt: float = PLANT_
         if n_steps:
             plant.start_due_faults()
         ok, rolled_now, done, *next_obs = _period(x, act, p, u, t_cmd, aux, data, k, t, steer, throttle, brake,
-                                                  *torque, limits, dt, n_steps, stop_on_rollover)
+                                                  *torque, limits, dt, n_steps)
         if not ok:
             plant.refuse_inputs(steer, throttle, brake, torque)
         if rolled_now:
