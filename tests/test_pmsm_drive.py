@@ -150,8 +150,8 @@ def test_a_divergence_keeps_the_last_good_state_and_the_run_before_it(pals, monk
     to it (its rows and events), marked with the time it diverged."""
     from plant_sim.errors import DivergenceError
     from plant_sim.scenarios.manoeuvres import get_manoeuvre
+    from plant_sim import sim as sim_module
     from plant_sim.sim import simulate
-    from plant_sim.vehicle import plant as plant_module
     from plant_sim.vehicle.model import physical
     from plant_sim.vehicle.plant import Plant
 
@@ -164,12 +164,12 @@ def test_a_divergence_keeps_the_last_good_state_and_the_run_before_it(pals, monk
     assert plant.t < 1.0 and plant.t == pytest.approx(exc.value.t)
     assert physical(plant.x, plant.act)
 
-    real = plant_module.advance
+    real = sim_module._period                  # the batch loop's compiled period: it advances the plant
 
-    def diverging_at_half_a_second(x, act, p, u, t_cmd, dt, n, aux):
-        done = real(x, act, p, u, t_cmd, dt, n, aux)
-        return done - 1 if x[L.X] > 0.5 * 27.0 else done     # ~0.5 s at 27 m/s
-    monkeypatch.setattr(plant_module, "advance", diverging_at_half_a_second)
+    def diverging_at_half_a_second(x, *args):
+        ok, rolled, done, *obs = real(x, *args)
+        return (ok, rolled, done - 1 if x[L.X] > 0.5 * 27.0 else done, *obs)     # ~0.5 s at 27 m/s
+    monkeypatch.setattr(sim_module, "_period", diverging_at_half_a_second)
     with pytest.raises(DivergenceError) as exc:
         simulate(pals, get_manoeuvre("step-steer"))
     r = exc.value.result
