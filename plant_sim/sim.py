@@ -20,6 +20,7 @@ from palsctl.contract import contract as default_contract
 
 from .vehicle import layout as L
 from .scenarios.driver import Observation
+from .compiled import load
 from .errors import DivergenceError, InputError
 from .vehicle.events import Interval, RolloverDetector, lift_events, rolls_over
 from .vehicle.faults import HEALTHY, ActuatorSetup
@@ -224,9 +225,12 @@ def simulate(vehicle: Vehicle, manoeuvre, controller=None, *, dt: float = PLANT_
     rolled, t_roll, k_end = False, None, n
     meta = {"dt": dt, "control_period": control_period, "actuator_model": actuator_model,
             "seed": seed, "sensors": sensors, "actuators": actuators}
-    wall0 = time.perf_counter()
     obs = Observation(float(x[L.VX]), float(x[L.R]), float(x[L.DPHI]), float(aux[L.O_AY]))
     act, p, u, t_cmd, limits = plant.act, plant.p, plant.u, plant.t_cmd, rollover.limits
+    load(_period, x, act, p, u, t_cmd, aux, data, 0, 0.0, *(0.0,) * 7, limits, dt, n_sub)
+    if sense is not None:
+        sense.load(plant)
+    wall0 = time.perf_counter()
     for k in range(n):
         t = k * control_period
         cmd = program.command(t, obs)

@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from . import layout as L
+from ..compiled import load
 from .params import Sensors
 
 G = 9.81
@@ -165,6 +166,12 @@ class SensorModel:
         self._draws = self._rng.standard_normal((self._BLOCK, n))
         self._k = 0
         self._prev_steer = None
+
+    def load(self, plant) -> None:
+        """Load the compiled sample for ``plant``'s arrays before a timed run
+        (``plant_sim.compiled.load``)."""
+        load(_sample, plant.x, plant.aux, plant.p, 0.0, 0.0, 0.0, 0.0, self._truth, self._draws[0], self.bias,
+             self.noise, self.alpha, self._truth, self.buffer, 0, self.delay, self._out)
 
     def sample(self, plant, steer: float, throttle: float, brake: float) -> Measurements:
         rate = 0.0 if self._prev_steer is None else (steer - self._prev_steer) / self.dt
