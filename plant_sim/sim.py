@@ -5,6 +5,11 @@ for steering and pedals, samples the sensors, asks the controller (any object
 with ``update(measurements, t)`` returning four LSS torques [N m], or an object
 with a ``total`` attribute holding them) and advances the compiled plant by whole
 plant steps. With ``controller=None`` the actuators get zero torque.
+
+Per period the driver program and the controller run as Python, the sensors as
+one compiled call, and the plant's inputs, the log row, the rollover check and
+the plant's sub-steps as another (``_period``); the machine code of both is
+loaded before the run's clock starts (``wall_time``: the loop alone).
 """
 
 from __future__ import annotations
@@ -95,10 +100,11 @@ def _period(x, act, p, u, t_cmd, aux, data, k, t, steer, throttle, brake, t0, t1
     """One control period of ``simulate`` after the driver and the controller,
     compiled: the plant's inputs (``apply_inputs``), the log row ``data[k]`` at
     time ``t`` [s], the rollover check (``limits``: the RolloverDetector's), then
-    ``n_steps`` plant steps of ``dt`` [s] (the caller asks for none after
-    the last row; after a rollover that ends the run it drops them). Returns (inputs accepted, rolled over, steps done,
-    and the robot driver's next observation: vx [m/s], yaw rate [rad/s], roll
-    rate [rad/s], lateral acceleration [m/s^2]); refused inputs change nothing."""
+    ``n_steps`` plant steps of ``dt`` [s] (the caller asks for none after the
+    last row; after a rollover that ends the run it drops them). Returns
+    (inputs accepted, rolled over, steps done, and the robot driver's next
+    observation: vx [m/s], yaw rate [rad/s], roll rate [rad/s], lateral
+    acceleration [m/s^2]); refused inputs change nothing."""
     if not apply_inputs(u, t_cmd, steer, throttle, brake, t0, t1, t2, t3):
         return False, False, 0, 0.0, 0.0, 0.0, 0.0
     _fill_row(data[k], t, x, aux, act, p, u, t_cmd)
