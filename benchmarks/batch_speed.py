@@ -11,6 +11,12 @@ inflate), and for the controlled runs the CPU time inside the controller's
 ``update`` (the BatchController: its bus round trip and the daemon's step) and
 the share of the period it takes. Run it with another tree first on
 ``PYTHONPATH`` to compare two versions of the loop on the same machine.
+
+Measured (issue 19 item 4, 45 mph fishhook, 2 shared cores at load 1.8-3.7,
+the tree before (f03e0ce) and after, interleaved, --repeats 3, five rounds):
+passive 18.0-24.4 -> 13.9-20.7 us CPU per period (108-112 x -> 143-145 x real
+time in the quieter rounds); PID 97-137 -> 90-134 us, FF_PID 102-146 -> 94-141
+us, of which the controller (today's step and its bus round trip) 71-77 %.
 """
 
 from __future__ import annotations
