@@ -5,6 +5,11 @@ for steering and pedals, samples the sensors, asks the controller (any object
 with ``update(measurements, t)`` returning four LSS torques [N m], or an object
 with a ``total`` attribute holding them) and advances the compiled plant by whole
 plant steps. With ``controller=None`` the actuators get zero torque.
+
+Per period the driver program and the controller run as Python, the sensors as
+one compiled call, and the plant's inputs, the log row, the rollover check and
+the plant's sub-steps as another (``_period``); the machine code of both is
+loaded before the run's clock starts (``wall_time``: the loop alone).
 """
 
 from __future__ import annotations
@@ -20,12 +25,14 @@ from palsctl.contract import contract as default_contract
 
 from .vehicle import layout as L
 from .scenarios.driver import Observation
+from .compiled import load
 from .errors import DivergenceError, InputError
-from .vehicle.events import Interval, RolloverDetector, lift_events
+from .vehicle.events import Interval, RolloverDetector, lift_events, rolls_over
 from .vehicle.faults import HEALTHY, ActuatorSetup
 from .vehicle.health_report import ActuatorHealthReport
+from .vehicle.model import advance
 from .vehicle.params import Vehicle
-from .vehicle.plant import PLANT_DT, Plant
+from .vehicle.plant import PLANT_DT, Plant, apply_inputs
 from .vehicle.sensors import SensorModel
 
 _C4 = [c.lower() for c in L.CORNERS]
@@ -87,6 +94,26 @@ def _fill_row(row, t, x, aux, act, p, u, t_cmd):
         row[_MODE + i] = aux[L.O_MODE + i]
 
 
+@njit(cache=True, error_model="numpy")
+def _period(x, act, p, u, t_cmd, aux, data, k, t, steer, throttle, brake, t0, t1, t2, t3, limits, dt,
+            n_steps):
+    """One control period of ``simulate`` after the driver and the controller,
+    compiled: the plant's inputs (``apply_inputs``), the log row ``data[k]`` at
+    time ``t`` [s], the rollover check (``limits``: the RolloverDetector's), then
+    ``n_steps`` plant steps of ``dt`` [s] (the caller asks for none after the
+    last row; after a rollover that ends the run it drops them). Returns
+    (inputs accepted, rolled over, steps done, and the robot driver's next
+    observation: vx [m/s], yaw rate [rad/s], roll rate [rad/s], lateral
+    acceleration [m/s^2]); refused inputs change nothing."""
+    if not apply_inputs(u, t_cmd, steer, throttle, brake, t0, t1, t2, t3):
+        return False, False, 0, 0.0, 0.0, 0.0, 0.0
+    _fill_row(data[k], t, x, aux, act, p, u, t_cmd)
+    lifted = (aux[L.O_FZ] <= 0 and aux[L.O_FZ + 2] <= 0) or (aux[L.O_FZ + 1] <= 0 and aux[L.O_FZ + 3] <= 0)
+    rolled = rolls_over(limits, x[L.PHI], x[L.DPHI], lifted)
+    done = advance(x, act, p, u, t_cmd, dt, n_steps, aux) if n_steps > 0 else 0
+    return True, rolled, done, x[L.VX], x[L.R], x[L.DPHI], aux[L.O_AY]
+
+
 @dataclass
 class Result:
     """A run: time series (``result["roll"]``, ``result.t``), events, metadata."""
@@ -133,10 +160,11 @@ class Result:
 
 def _torques(out) -> tuple:
     total = getattr(out, "total", out)
-    vals = tuple(float(v) for v in total)
+    vals = tuple(map(float, total))
     if len(vals) != 4:
         raise InputError(f"controller returned {len(vals)} torques, expected 4")
-    if not all(math.isfinite(v) for v in vals):
+    t0, t1, t2, t3 = vals
+    if not (math.isfinite(t0) and math.isfinite(t1) and math.isfinite(t2) and math.isfinite(t3)):
         raise InputError(f"controller returned a non-finite torque command {vals}")
     return vals
 
@@ -203,30 +231,40 @@ def simulate(vehicle: Vehicle, manoeuvre, controller=None, *, dt: float = PLANT_
     rolled, t_roll, k_end = False, None, n
     meta = {"dt": dt, "control_period": control_period, "actuator_model": actuator_model,
             "seed": seed, "sensors": sensors, "actuators": actuators}
+    obs = Observation(float(x[L.VX]), float(x[L.R]), float(x[L.DPHI]), float(aux[L.O_AY]))
+    act, p, u, t_cmd, limits = plant.act, plant.p, plant.u, plant.t_cmd, rollover.limits
+    load(_period, x, act, p, u, t_cmd, aux, data, 0, 0.0, *(0.0,) * 7, limits, dt, n_sub)
+    if sense is not None:
+        sense.load(plant)
     wall0 = time.perf_counter()
     for k in range(n):
         t = k * control_period
-        cmd = program.command(t, Observation(x[L.VX], x[L.R], x[L.DPHI], aux[L.O_AY]))
+        cmd = program.command(t, obs)
+        steer, throttle, brake = cmd.steer, cmd.throttle, cmd.brake
         torque = zero
         if controller is not None:
-            meas = sense.sample(plant, cmd.steer, cmd.throttle, cmd.brake)
-            torque = _torques(controller.update(meas, t))
-        plant.set_inputs(cmd.steer, cmd.throttle, cmd.brake, torque)
-        _fill_row(data[k], t, x, aux, plant.act, plant.p, plant.u, plant.t_cmd)
-        lifted = (aux[L.O_FZ] <= 0 and aux[L.O_FZ + 2] <= 0) or (aux[L.O_FZ + 1] <= 0 and aux[L.O_FZ + 3] <= 0)
-        if rollover.check(x[L.PHI], x[L.DPHI], lifted):
+            torque = _torques(controller.update(sense.sample(plant, steer, throttle, brake), t))
+        n_steps = 0 if k == n - 1 else n_sub
+        if n_steps:
+            plant.start_due_faults()
+        ok, rolled_now, done, *next_obs = _period(x, act, p, u, t_cmd, aux, data, k, t, steer, throttle, brake,
+                                                  *torque, limits, dt, n_steps)
+        if not ok:
+            plant.refuse_inputs(steer, throttle, brake, torque)
+        if rolled_now:
             rolled, t_roll = True, t
             if stop_on_rollover:
                 k_end = k + 1
                 break
-        if k == n - 1:
+        if not n_steps:
             break
         try:
-            plant.step(n_sub)
+            plant.advanced(done, n_steps)
         except DivergenceError as exc:
             partial = _result(vehicle, manoeuvre, controller, data[:k + 1], rolled, t_roll, wall0,
                               dict(meta, diverged_at=exc.t))
             raise DivergenceError(f"{manoeuvre.name}: {exc}", exc.t, result=partial) from None
+        obs = Observation(*next_obs)
         if progress is not None and k % 500 == 0:
             progress(k / n)
     if progress is not None:
