@@ -3,9 +3,10 @@ simulator (``plant_sim.sim.simulate``) and the studies built on it.
 
 ``update(measurements, t) -> 4 torques`` [N m]. Every input goes the way it goes
 on the bench: each sensor message at its DBC cycle time, saturated and quantised
-to its DBC resolution (``BusCodec.quantise_spec``: the values decoding its frame
-would give, without packing bytes that cannot be corrupted here) into the
-receive states, range checks included (``Receiver.on_values``), so the step sees
+to its DBC resolution (``Receiver.on_values(..., quantise=True)``, in the
+receive kernel: the values decoding its frame would give, as
+``BusCodec.quantise_spec`` gives them, without packing bytes that cannot be
+corrupted here) into the receive states, range checks included, so the step sees
 what the daemon would see; then the same ControlStep runs: supervisor (INIT
 window, ramps), mode handover, the shared estimator, the gate. A test pins the
 torques to those of frames sent through the E2E checks.
@@ -63,7 +64,6 @@ class BatchController:
         codec = c.codec
         self._send = tuple(s for s in codec.messages if "PLANT" in s.senders and "PALSCTL" in s.receivers)
         self._due = [0.0] * len(self._send)     # per message of _send: the next frame's time [s]
-        self._quantise = codec.quantise_spec
         self._health = {sig: (0 if sig.startswith("Fault") else AMBIENT_C)
                         for sig in codec.spec("Actuator_Health").signals}
         self._t_prev = None
@@ -105,7 +105,7 @@ class BatchController:
                 name = spec.name
                 values = self._actuator_health(t) if name == "Actuator_Health" else c.message_to_bus(name, m)
                 if t < self.withheld.get(name, math.inf):
-                    rx.on_values(name, self._quantise(spec, values), t)
+                    rx.on_values(name, values, t, quantise=True)
         dt = self.step.period if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         return self.step(self.reader.read(t, dt, can_state, 0, overruns, requests)).torque
