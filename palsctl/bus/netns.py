@@ -7,8 +7,10 @@ and, where the bench may create a namespace, by the bench.
 
 from __future__ import annotations
 
+import os
 import shlex
 import shutil
+import signal
 import subprocess
 from dataclasses import dataclass
 
@@ -45,10 +47,14 @@ def run_in_netns(commands: list[list[str]], timeout: float, workdir) -> Complete
     for k in range(len(commands)):
         lines.append(f"wait $p{k}; echo $? > {workdir}/rc{k}.txt")
     script = "\n".join(lines)
+    # its own process group, which every command inherits (bash -c runs them without job control): at
+    # the time limit the whole group is killed -- the commands and what they started -- not only bash
+    proc = subprocess.Popen(["unshare", "-n", "--kill-child", "bash", "-c", script], start_new_session=True)
     try:
-        subprocess.run(["unshare", "-n", "--kill-child", "bash", "-c", script], timeout=timeout, check=False)
+        proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
-        pass
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
     rcs, outs, errs = [], [], []
     for k in range(len(commands)):
         rc_file = workdir / f"rc{k}.txt"
