@@ -40,12 +40,14 @@ cfg.write_text('[bus]\ninterface = "udp_multicast"\nchannel = "239.74.163.2"\n[t
                + ('realtime = "required"\npriority = 50\nlock_memory = true\n' if fifo else ''))
 if fifo:                                           # the plant as the ECU's peers would run: above the burners
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(49))
-burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"], preexec_fn=cyclictest.die_with_parent)
+# the burners and the daemon start as normal tasks (a child inherits the probe's SCHED_FIFO: burners at
+# 49 would starve everything); the daemon raises itself to its configured priority
+burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"], preexec_fn=cyclictest.normal_child)
            for _ in range(int(sys.argv[4]))]
 palsctl = str(Path(sys.executable).with_name("palsctl"))
 d = subprocess.Popen([palsctl, "run", "--config", str(cfg)], stderr=subprocess.PIPE, text=True,
-                     preexec_fn=cyclictest.die_with_parent)
-cyc = cyclictest.start(seconds, round(1e6 * default_period()))
+                     preexec_fn=cyclictest.normal_child)
+cyc = cyclictest.start(seconds, round(1e6 * default_period()), priority=50 if fifo else None)   # the daemon's
 done = False
 sent, lat, late, states = [None], [], [0], []      # states: (monotonic time, supervisor state) per Controller_Status
 try:                                               # whatever fails, no burner or daemon outlives the probe
@@ -99,9 +101,20 @@ out = {"latency_us": [float(x) for x in np.percentile(np.array(lat) * 1e6, [50, 
        "status_frames": len(states), "span_s": span, "active_share": active / span if span else None,
        "running_share": running / span if span else None,
        "safe_per_min": safe_entries / span * 60.0 if span else None}
+# why the daemon left its rung: its journal's state changes into SAFE / DEGRADED, reasons counted
+why = {}
+for line in err.splitlines():
+    m = re.search(r"state \w+ -> (SAFE|DEGRADED): (.*)$", line)
+    if m:
+        reason = re.sub(r"[-+]?\d+(\.\d+)?", "#", m.group(2))[:120]
+        why[f"{m.group(1)}: {reason}"] = why.get(f"{m.group(1)}: {reason}", 0) + 1
+out["left_rung"] = sorted(why.items(), key=lambda kv: -kv[1])[:8]
 if cyc is not None:
-    vals = cyclictest.latencies_us(cyc.communicate(timeout=seconds + 60)[0])
-    out["cyclictest_us"] = [float(x) for x in np.percentile(vals, [50, 99])] if len(vals) else None
+    text = cyc.communicate(timeout=seconds + 60)[0]
+    vals = cyclictest.latencies_us(text)
+    mx = cyclictest.max_us(text)
+    out["cyclictest_us"] = ([float(x) for x in np.percentile(vals, [50, 99])] + [float(mx) if mx.isdigit() else None]
+                            if len(vals) else None)
 print(json.dumps(out))
 '''
 
@@ -145,7 +158,9 @@ def main() -> None:
               f"(ACTIVE or DEGRADED) {100 * v['running_share']:.1f} %")
     if v.get("cyclictest_us"):
         print(f"cyclictest at the same time, same period: p50 {v['cyclictest_us'][0]:.0f} us, "
-              f"p99 {v['cyclictest_us'][1]:.0f} us")
+              f"p99 {v['cyclictest_us'][1]:.0f} us, max {v['cyclictest_us'][2]} us")
+    for reason, n in v.get("left_rung", []):
+        print(f"  {n:4d} x {reason}")
 
 
 if __name__ == "__main__":

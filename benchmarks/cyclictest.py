@@ -4,6 +4,7 @@ time, so a loop's wake latency can be quoted as a ratio to the machine's own."""
 from __future__ import annotations
 
 import ctypes
+import os
 import re
 import shutil
 import signal
@@ -20,6 +21,14 @@ def die_with_parent() -> None:
     killed when the process that started them dies, even by SIGKILL -- a probe
     killed at its time limit must not leave burners spinning on the machine."""
     ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def normal_child() -> None:
+    """``preexec_fn`` for a child that must not inherit a real-time parent's
+    policy (a CPU burner started by a SCHED_FIFO probe would otherwise spin at
+    the probe's priority and starve it): SCHED_OTHER, and killed with its parent."""
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    die_with_parent()
 
 
 def start(seconds: float, period_us: int, priority: int | None = None) -> subprocess.Popen | None:
