@@ -219,8 +219,8 @@ class BoundCodec:
         the work space; (message row, first signal row, signals)."""
         k, row, signals = self.rows[name]
         work = self.work
-        if type(values) is dict or isinstance(values, Mapping):
-            for i, sig in enumerate(signals):
+        if type(values) is not tuple and (type(values) is dict or isinstance(values, Mapping)):
+            for i, sig in enumerate(signals):       # (a tuple first: the ABC check costs ~0.3 us)
                 work[row + i] = values[sig]
         else:
             if len(values) != len(signals):

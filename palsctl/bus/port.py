@@ -40,7 +40,7 @@ from collections import deque
 import can
 
 from ..errors import BusFatalError
-from .canerror import CanState
+from .canerror import BUS_OFF, CanState
 from .codec import BusCodec
 from .receive import Receiver, Transmitter
 
@@ -139,9 +139,10 @@ class BusPort:
 
     def drain(self, receiver: Receiver, t: float) -> int:
         """Feed every waiting frame to ``receiver`` at time ``t``; how many. (``recv``
-        with no wait, its loop unrolled here: one call less per frame.)"""
+        with no wait, its loop unrolled here: one call less per frame; a plain data
+        frame of another sender, the usual one, passes ``_take``'s filter inline.)"""
         n = 0
-        recv, take, feed = self.bus.recv, self._take, receiver.feed
+        recv, take, feed, own, can_state = self.bus.recv, self._take, receiver.feed, self.own_ids, self.can
         while n < MAX_DRAIN:
             try:
                 msg = recv(timeout=0.0)
@@ -151,9 +152,14 @@ class BusPort:
             self._error_since = None
             if msg is None:
                 break
-            if take(msg, t):
-                feed(msg.arbitration_id, msg.data, t)
-                n += 1
+            if (msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id or msg.arbitration_id in own
+                    or self.listeners or can_state.state == BUS_OFF):
+                if not take(msg, t):
+                    continue
+            else:
+                self.received += 1            # _take's last branch, CanState.on_good_frame a no-op off bus-off
+            feed(msg.arbitration_id, msg.data, t)
+            n += 1
         return n
 
     # --- send --------------------------------------------------------------------

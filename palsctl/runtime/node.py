@@ -43,7 +43,7 @@ class ControlNode:
         self.events: deque = deque(maxlen=1000)      # the latest events (bounded: a daemon runs for months)
         self.compute_ns = 0
         self.wake_latency_ns = 0
-        self._trouble = dict.fromkeys(BUS_TROUBLE, 0)
+        self._trouble = (0,) * len(BUS_TROUBLE)     # the port's BUS_TROUBLE counters last journalled
         self._range_errors = 0
 
     # --- what tests and the daemon look at ----------------------------------------------
@@ -102,12 +102,15 @@ class ControlNode:
 
     def _journal_bus_trouble(self, t: float) -> None:
         port = self.port
-        for k in BUS_TROUBLE:
-            n = getattr(port, k)
-            if n != self._trouble[k]:
-                self._trouble[k] = n
-                detail = f": {port.last_receive_error}" if k == "receive_errors" else ""
-                self.journal.log(k, logging.WARNING, f"bus: {k.replace('_', ' ')} {n} so far{detail}", t)
+        can = port.can
+        now = (port.receive_errors, port.extended, can.error_frames, can.error_passive, can.bus_off,
+               port.remote_frames, port.tx_errors)             # BUS_TROUBLE's order: one compare a cycle
+        if now != self._trouble:
+            for k, n, seen in zip(BUS_TROUBLE, now, self._trouble):
+                if n != seen:
+                    detail = f": {port.last_receive_error}" if k == "receive_errors" else ""
+                    self.journal.log(k, logging.WARNING, f"bus: {k.replace('_', ' ')} {n} so far{detail}", t)
+            self._trouble = now
         h = self.step.health
         if h is not None and h.range_errors != self._range_errors:
             self._range_errors = h.range_errors

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from functools import partial
 from typing import NamedTuple
 
 from ..bus.receive import Health, Receiver, RxLimits
@@ -111,6 +112,20 @@ class StepOutput(NamedTuple):
     torque: tuple               # gated Rocker_Torque_Cmd [N m], the contract's corner order
     decision: Decision
     law: ControllerOutput | None   # the running law's intent and parts (None: no law ran)
+
+
+# the cycle's NamedTuples built from one tuple (``tuple.__new__``: the generated ``__new__`` with its
+# keyword handling costs ~0.3 us a build)
+_step_output = partial(tuple.__new__, StepOutput)
+_law_inputs = partial(tuple.__new__, LawInputs)
+
+
+def _or(bits) -> int:
+    """The OR of the ints ``bits``."""
+    out = 0
+    for b in bits:
+        out |= b
+    return out
 
 
 class InputReader:
@@ -199,11 +214,15 @@ class ControlStep:
         # step): the rate limit, the virtual bar's own on its rung
         self._max_step = {rung: self.limits.rate * self.period for rung in c.modes}
         self._max_step["VIRTUAL_ARB"] = config.control.virtual_arb_rate_nm_per_s * self.period
+        # while a crossfade runs: the full rate limit (it leaves the previous law within
+        # ``safety.ramp_time_s`` whichever rung it enters)
+        self._fade_step = self._max_step["PID"]
         self.supervisor = Supervisor.from_config(s, self.period, calibrated=calibration is not None,
                                                  compiled=compiled)
         self.facts = calibration.facts if calibration is not None else None
         self.supervisor.request_mode(config.control.mode, 0.0, "configuration")
-        self._law_key = ("OFF", 0)            # (rung, lost corners): a change crossfades
+        self._law_mask = 0                    # the lost corners' mask the running law started with:
+                                              # a change (or of the rung, ``_mode``) crossfades
         self._overrun_times: deque = deque()
         self._mode = "OFF"
         self._ramp = s.ramp_time_s
@@ -212,6 +231,8 @@ class ControlStep:
         self._saturated = NO_SATURATION       # the gate's flags of the last cycle: the PID's anti-windup
         self._law_t: float | None = None      # when the running law last ran (None: since a handover)
         self._torque_valid = True
+        self._corner_faults: tuple | None = None   # the last corner fault report seen, and the OR of its bits
+        self._act_faults = 0
         self.torque = ZERO4
         self.decision: Decision | None = None
         self.output = None
@@ -222,60 +243,69 @@ class ControlStep:
 
     # --- the cycle ----------------------------------------------------------------
     def __call__(self, inputs: StepInputs) -> StepOutput:
-        t, dt, health, m = inputs.t, inputs.dt, inputs.health, inputs.m
-        for mode, source in inputs.mode_requests:
-            self.supervisor.request_mode(mode, t, source)
-        if inputs.overruns:
-            self._note_overruns(t, inputs.overruns)
+        t, dt, health, m, corner_faults, measured_new, can_state, foreign_frames, overruns, requests = inputs
+        sup = self.supervisor
+        for mode, source in requests:
+            sup.request_mode(mode, t, source)
+        if overruns:
+            self._note_overruns(t, overruns)
         finite = all_finite(m)
         valid = finite or self._finite_where_valid(m, health)     # NaN only from messages the ladder skips
-        act_faults, corner_faults = 0, inputs.corner_faults
+        act_faults = 0
         if corner_faults is not None:
-            for bits in corner_faults:
-                act_faults |= bits
+            if corner_faults is not self._corner_faults:     # the reader hands on the same tuple until it changes
+                self._corner_faults, self._act_faults = corner_faults, _or(corner_faults)
+            act_faults = self._act_faults
         measured = None
         if health.is_valid("Actuator_Status"):
             measured = (m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr)
-        while self._overrun_times and self._overrun_times[0] < t - 1.0:
-            self._overrun_times.popleft()
+        times = self._overrun_times
+        if times:
+            while times and times[0] < t - 1.0:
+                times.popleft()
+        estimator = self.estimator
         accel = None
-        if self.estimator is not None and finite:
-            accel = self.estimator.update(m, t)
-        estimator_ok = self.estimator is None or self.estimator.healthy
-        d = self.supervisor.step(t, dt, health, valid, act_faults, len(self._overrun_times), estimator_ok,
-                                 self._torque_valid, inputs.can_state, inputs.foreign_frames,
-                                 corner_faults, measured, inputs.measured_new)
-        lost = self.supervisor.corners.lost
+        if estimator is not None and finite:
+            accel = estimator.update(m, t)
+        d = sup.step(t, dt, health, valid, act_faults, len(times), estimator is None or estimator.healthy,
+                     self._torque_valid, can_state, foreign_frames, corner_faults, measured, measured_new)
+        corners = sup.corners
         law = None
         if d.state in RUNNING:
-            key = (d.mode, self.supervisor.corners.mask)
-            if key != self._law_key:            # a rung change or a corner lost: crossfade from the last command
+            mode = d.mode
+            if mode != self._mode or corners.mask != self._law_mask:
+                # a rung change or a corner lost: crossfade from the last command
                 self._fade_from, self._fade = self.torque, 0.0
-                if d.mode != self._mode:
-                    if d.mode in self.laws:
-                        self.laws[d.mode].handover()
+                if mode != self._mode:
+                    if mode in self.laws:
+                        self.laws[mode].handover()
                     self._law_t = None
-                self._mode, self._law_key = d.mode, key
-            self._fade = min(1.0, self._fade + max(dt, 0.0) / self._ramp)
+                self._mode, self._law_mask = mode, corners.mask
+            fade = self._fade
+            if fade < 1.0:
+                fade = self._fade = min(1.0, fade + max(dt, 0.0) / self._ramp)
             new = ZERO4
-            if d.mode in self.laws:
+            running = self.laws.get(mode)
+            if running is not None:
                 # the law's dt: since it last ran (the nominal period after a handover), at most 5 periods
                 law_dt = self.period if self._law_t is None else min(max(t - self._law_t, 0.0), 5.0 * self.period)
                 self._law_t = t
-                law_in = LawInputs(self._rung_inputs(d.mode, m, finite), accel, self._saturated)
-                law = self.laws[d.mode].update(law_in, law_dt)
+                law = running.update(_law_inputs((self._rung_inputs(mode, m, finite), accel, self._saturated)),
+                                     law_dt)
                 new = law.total
-                if lost or self.supervisor.corners.derated:
+                lost = corners.lost
+                if lost or corners.derated:
                     new = self._reallocate(new, m, lost, measured)
-            self._gate.propose(self._fade, new, self._fade_from)
+            self._gate.propose(fade, new, self._fade_from)
         # else: hold the last proposal; the falling scale ramps it out
         if dt > self._command_timeout:       # the actuators timed out in the gap: they sit at zero (DBC)
             self._gate.clear()
-        self.torque, self._torque_valid, self._saturated = self._gate.run(d.scale, self._slew())
-        self.supervisor.corners.note_command(self.torque)
-        self.decision, self.output, self.health, self.t = d, law, health, t
+        torque, self._torque_valid, self._saturated = self._gate.run(
+            d.scale, self._max_step[self._mode] if self._fade >= 1.0 else self._fade_step)
+        corners.note_command(torque)
+        self.torque, self.decision, self.output, self.health, self.t = torque, d, law, health, t
         self.cycles += 1
-        return StepOutput(self.torque, d, law)
+        return _step_output((torque, d, law))
 
     def _note_overruns(self, t: float, skipped: int) -> None:
         """The loop missed ``skipped`` periods before ``t``: counted; more than
@@ -284,12 +314,6 @@ class ControlStep:
         self.overruns += skipped
         for _ in range(min(skipped, 1000)):
             self._overrun_times.append(t)
-
-    def _slew(self) -> float:
-        """The gate's step per frame [N m]: the running rung's rate limit times the
-        period; the full rate limit while a crossfade runs (it leaves the previous
-        law within ``safety.ramp_time_s`` whichever rung it enters)."""
-        return self._max_step[self._mode] if self._fade >= 1.0 else self._max_step["PID"]
 
     def _reallocate(self, law, m, lost: dict, measured) -> tuple:
         """The running law's roll and pitch moments on the healthy corners
