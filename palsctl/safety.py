@@ -417,6 +417,8 @@ class Supervisor:
         self.corners = corners if corners is not None else CornerMonitor()
         self.corners.rearm_losses, self.corners.rearm_window = latch_trips, latch_window
         self._last_range = [0] * len(WATCHED)            # each watched message's range errors so far
+        self._range_total = 0                            # the health report's range errors at the last look
+        self._watch_names: tuple | None = None           # the report's names that _watch planned for
         self._rejected = False                           # a mode request was refused since the last step
         self._pending: list = []
         self._faults: dict = {}                       # faults -> Fault (IntFlag construction is slow)
@@ -524,6 +526,25 @@ class Supervisor:
         return False
 
     # --- the cycle --------------------------------------------------------------
+    def _watch(self, names: tuple) -> None:
+        """The watched messages against a health report of ``names`` (the
+        receiver's names, the same tuple every cycle: planned once): the fault
+        and cause bits of those missing from it, and for those in it (watched
+        index, name, fault, cause bit, bit in ``Health.invalid_mask``)."""
+        index = {n: i for i, n in enumerate(names)}
+        faults = lost = bits = 0
+        present = []
+        for k, (name, fault, bit) in enumerate(_WATCHED_BITS):
+            i = index.get(name)
+            if i is None:
+                faults |= fault
+                lost |= bit
+            else:
+                present.append((k, name, fault, bit, 1 << i))
+                bits |= 1 << i
+        self._watch_names, self._watch_missing, self._watch_present, self._watch_bits = \
+            names, (faults, lost), tuple(present), bits
+
     def step(self, t: float, dt: float, health: Health, inputs_valid: bool,
              actuator_faults: int = 0, overruns_last_s: int = 0, estimator_ok: bool = True,
              torque_valid: bool = True, can_state: str = "error-active", foreign_frames: int = 0,
@@ -536,22 +557,31 @@ class Supervisor:
         with our own IDs that we did not send, so far (``BusPort.foreign``);
         ``corner_faults``, ``measured``, ``measured_new``: the corner health
         inputs (``CornerMonitor.update``; ``actuator_faults`` is their OR)."""
-        faults = 0                                # Fault bits (an int inside the cycle; a Fault out)
-        lost = 0                                  # the watched messages not valid (the kernel's cause bits)
         crc, counter = health.crc_errors, health.counter_errors     # the report's totals, every message
-        last = self._last_range
-        for k, (name, fault, bit) in enumerate(_WATCHED_BITS):
-            if name not in health:                # deny by default: missing from the report is invalid
-                faults |= fault
-                lost |= bit
-                continue
-            if not health.is_valid(name):
-                faults |= fault
-                lost |= bit
-            r = health.range_errors_of(name)
-            if r > last[k]:
-                faults |= _INPUT_RANGE
-            last[k] = r
+        names = health.names
+        fresh = names is not self._watch_names
+        if fresh:
+            self._watch(names)
+        # Fault bits (an int inside the cycle; a Fault out) and the watched messages not valid (the
+        # kernel's cause bits); deny by default: a watched message missing from the report is invalid
+        faults, lost = self._watch_missing
+        present = self._watch_present
+        bad = health.invalid_mask & self._watch_bits
+        if bad:
+            for _, _, fault, bit, hbit in present:
+                if bad & hbit:
+                    faults |= fault
+                    lost |= bit
+        # each watched message's range errors: looked at when the report's total moved (the receiver's
+        # counters never fall, so an unchanged total is no new one), or on a report of other names
+        if fresh or health.range_errors != self._range_total:
+            self._range_total = health.range_errors
+            last = self._last_range
+            for k, name, _, _, _ in present:
+                r = health.range_errors_of(name)
+                if r > last[k]:
+                    faults |= _INPUT_RANGE
+                last[k] = r
         if self._rejected:
             faults |= _MODE_REJECTED
             self._rejected = False
