@@ -109,3 +109,18 @@ def test_listeners_get_time_and_direction(pair):
     peer.send(imu_frame())
     port.recv(1.0, t=1.502)
     assert seen == [(1.5, False, CODEC.spec("Controller_Status").frame_id), (1.502, True, IMU.frame_id)]
+
+
+def test_drain_counts_good_frames_towards_leaving_bus_off(pair):
+    """The drain's inline path for plain data frames still feeds the CAN state:
+    a bus-off controller is taken as back after BACK_AFTER_FRAMES good frames."""
+    from palsctl.bus.canerror import BACK_AFTER_FRAMES, BUS_OFF
+    port, peer = pair
+    port.can.state = BUS_OFF
+    rx = Receiver.for_node(CODEC, "PALSCTL")
+    for _ in range(BACK_AFTER_FRAMES - 1):
+        peer.send(imu_frame())
+    assert port.drain(rx, 0.0) == BACK_AFTER_FRAMES - 1 and port.can.state == BUS_OFF
+    peer.send(imu_frame())
+    assert port.drain(rx, 0.0) == 1 and port.can.state != BUS_OFF
+    assert port.received == BACK_AFTER_FRAMES
