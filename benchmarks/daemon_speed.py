@@ -121,7 +121,7 @@ def run_leg(tree: Path, interpreted: bool, accel_source: str, n: int) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree), DAEMON_SPEED_TREE=str(tree))
     out = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=1800, cwd=tree)
     if out.returncode != 0:
-        raise SystemExit(f"leg failed ({tree}, interpreted={interpreted}): {out.stderr[-2000:]}")
+        raise SystemExit(f"leg failed ({tree}, interpreted={interpreted}): {out.stderr[-1500:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -146,7 +146,7 @@ def compute(accel_source: str, baseline: str | None, rounds: int, n: int) -> Non
     interleaved over ``rounds`` rounds so that the machine's load falls on all
     alike; medians over all cycles of a kind."""
     here = Path(__file__).resolve().parent.parent
-    legs = [("compiled", here, False, n), ("interpreted", here, True, max(n // 10, 500))]
+    legs = [("compiled", here, False, n), ("interpreted", here, True, max(n // 10, 300))]
     if baseline:
         legs.append((f"baseline {baseline}", baseline_tree(baseline), False, n))
     got = {name: {"total_us": [], "io_us": [], "kernels": {}} for name, *_ in legs}
