@@ -127,7 +127,7 @@ def run_leg(tree: Path, interpreted: bool, accel_source: str, n: int) -> dict:
 
 def baseline_tree(ref: str) -> Path:
     """A worktree of git ref ``ref`` (e.g. the commit before the kernels) with its
-    Cython extensions built in place, under /tmp; reused when it exists."""
+    Cython extensions built in place (if it has any), under /tmp; reused when it exists."""
     repo = Path(__file__).resolve().parent.parent
     sha = subprocess.run(["git", "rev-parse", "--short", ref], cwd=repo, capture_output=True, text=True,
                          check=True).stdout.strip()
@@ -135,20 +135,21 @@ def baseline_tree(ref: str) -> Path:
     if not tree.exists():
         subprocess.run(["git", "worktree", "add", "--detach", str(tree), sha], cwd=repo, check=True,
                        capture_output=True)
-        subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--inplace"], cwd=tree, check=True,
-                       capture_output=True)
+        if (tree / "setup.py").exists():       # (a commit before the kernels has nothing to build)
+            subprocess.run([sys.executable, "setup.py", "-q", "build_ext", "--inplace"], cwd=tree, check=True,
+                           capture_output=True)
     return tree
 
 
-def compute(accel_source: str, baseline: str | None, rounds: int, n: int) -> None:
+def compute(accel_source: str, baseline: list | None, rounds: int, n: int) -> None:
     """The per-cycle figures of this build compiled, this build interpreted and
-    (``baseline``) another commit's build, each leg in its own interpreter,
+    (``baseline``) other commits' builds, each leg in its own interpreter,
     interleaved over ``rounds`` rounds so that the machine's load falls on all
     alike; medians over all cycles of a kind."""
     here = Path(__file__).resolve().parent.parent
     legs = [("compiled", here, False, n), ("interpreted", here, True, max(n // 10, 300))]
-    if baseline:
-        legs.append((f"baseline {baseline}", baseline_tree(baseline), False, n))
+    for ref in baseline or ():
+        legs.append((f"baseline {ref}", baseline_tree(ref), False, n))
     got = {name: {"total_us": [], "io_us": [], "kernels": {}} for name, *_ in legs}
     for _ in range(rounds):
         for name, tree, interpreted, cycles in legs:
@@ -212,8 +213,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=30.0, help="the wake-latency probe's length [s]")
     ap.add_argument("--fifo", action="store_true", help="SCHED_FIFO for both (needs root/CAP_SYS_NICE)")
-    ap.add_argument("--baseline", metavar="GIT_REF",
-                    help="also time this commit's daemon, side by side (a worktree under /tmp, its kernels built)")
+    ap.add_argument("--baseline", metavar="GIT_REF", action="append",
+                    help="also time this commit's daemon, side by side (a worktree under /tmp, its kernels "
+                         "built); repeatable")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the compute legs")
     ap.add_argument("--cycles", type=int, default=10000, help="cycles per compute leg (the interpreted: a tenth)")
     ap.add_argument("--leg", choices=("driver", "kalman"), help=argparse.SUPPRESS)     # one leg, JSON out
