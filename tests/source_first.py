@@ -39,6 +39,20 @@ def prefer_sources() -> None:
         sys.meta_path.insert(0, SourceFirst)
 
 
+def interpreted(module):
+    """A second copy of kernel ``module`` run by the interpreter from its ``.py``,
+    whether or not its compiled extension shadows it (named
+    ``<name>_interpreted``; its relative imports resolve in ``module``'s
+    package): the reference a kernel's test compares the compilations with."""
+    name = module.__name__.rsplit(".", 1)[-1]
+    source = Path(module.__spec__.origin).with_name(name + ".py")
+    loader = importlib.machinery.SourceFileLoader(name + "_interpreted", str(source))
+    copy = importlib.util.module_from_spec(importlib.util.spec_from_loader(loader.name, loader))
+    copy.__package__ = module.__package__
+    loader.exec_module(copy)
+    return copy
+
+
 def kernel_kinds() -> dict[str, str]:
     """{kernel module: 'compiled' | 'interpreted'} of the palsctl kernels imported so far."""
     return {n.rsplit(".", 1)[-1]: "interpreted" if (sys.modules[n].__file__ or "").endswith(".py") else "compiled"

@@ -10,11 +10,8 @@ the interpreted source to 1e-9 over random states, covariances, speeds, inputs
 and measurements, chained over cycles. A stale extension (the .py edited, not
 rebuilt) fails here too."""
 
-import importlib.machinery
-import importlib.util
 import math
 import tracemalloc
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,20 +22,12 @@ from palsctl.control.feedforward import default_calibration_path, load_calibrati
 from palsctl.estimation import kalman, kalman_kernel
 from palsctl.estimation.kalman import N, from_calibration
 from helpers import measurements
+from source_first import interpreted
 
 CAL = load_calibration(default_calibration_path(), "pals-suv")
 
 
-def interpreted_kernel():
-    """kalman_kernel.py run by the interpreter, whether or not its compiled extension shadows it."""
-    source = Path(kalman_kernel.__spec__.origin).with_name("kalman_kernel.py")
-    loader = importlib.machinery.SourceFileLoader("kalman_kernel_interpreted", str(source))
-    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(loader.name, loader))
-    loader.exec_module(module)
-    return module
-
-
-INTERPRETED = interpreted_kernel()
+INTERPRETED = interpreted(kalman_kernel)
 
 
 def compiled_kernels():

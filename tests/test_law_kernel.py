@@ -12,11 +12,8 @@ and off, non-finite accelerations, ride heights and proposals, scales beyond
 edited, not rebuilt) fails here too: its functions take other arguments or
 give other numbers."""
 
-import importlib.machinery
-import importlib.util
 import math
 import types
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -32,21 +29,13 @@ from palsctl.control.gains import PID, AttitudeGains
 from palsctl.control.gate import Gate, gate
 from palsctl.control.inputs import ControllerInputs
 from palsctl.control.virtual_arb import VirtualAntiRollBar
+from source_first import interpreted
 
 CAL = load_calibration(default_calibration_path(), "pals-suv")
 NAN, INF = math.nan, math.inf
 
 
-def interpreted_kernel():
-    """law_kernel.py run by the interpreter, whether or not its compiled extension shadows it."""
-    source = Path(law_kernel.__spec__.origin).with_name("law_kernel.py")
-    loader = importlib.machinery.SourceFileLoader("law_kernel_interpreted", str(source))
-    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(loader.name, loader))
-    loader.exec_module(module)
-    return module
-
-
-K = interpreted_kernel()
+K = interpreted(law_kernel)
 COMPILED = not law_kernel.__spec__.origin.endswith(".py")
 
 

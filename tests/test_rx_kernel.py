@@ -13,10 +13,7 @@ exactly), health and SI inputs as the interpreted source; encode gives the
 same bytes, quantise and decode the same values. A stale extension (the .py
 edited, not rebuilt) fails here too."""
 
-import importlib.machinery
-import importlib.util
 import random
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,6 +24,7 @@ from palsctl.bus import rx_kernel
 from palsctl.bus.e2e import CRC_TABLE
 from palsctl.bus.receive import Receiver, RxLimits, Transmitter
 from palsctl.contract import contract
+from source_first import interpreted
 
 C = contract()
 CODEC = C.codec
@@ -34,16 +32,7 @@ EXPECTED = tuple(s.name for s in CODEC.received_by("PALSCTL"))
 SPECS = CODEC.messages
 
 
-def interpreted_kernel():
-    """rx_kernel.py run by the interpreter, whether or not its compiled extension shadows it."""
-    source = Path(rx_kernel.__spec__.origin).with_name("rx_kernel.py")
-    loader = importlib.machinery.SourceFileLoader("rx_kernel_interpreted", str(source))
-    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(loader.name, loader))
-    loader.exec_module(module)
-    return module
-
-
-INTERPRETED = interpreted_kernel()
+INTERPRETED = interpreted(rx_kernel)
 CYTHON = not rx_kernel.__spec__.origin.endswith(".py")
 
 

@@ -12,10 +12,7 @@ The compiled kernel is the one the wheel builds (Cython, from the .py and its
 where it is not built, numba's compilation of the same source. A stale
 extension (the .py edited, not rebuilt) fails here."""
 
-import importlib.machinery
-import importlib.util
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,6 +24,7 @@ from palsctl import safety, safety_kernel
 from palsctl.bus.receive import Health, MessageHealth
 from palsctl.config import Config
 from palsctl.contract import contract
+from source_first import interpreted
 
 C = contract()
 NAMES = tuple(safety.WATCHED)
@@ -35,17 +33,7 @@ FAULT_BITS = (0, C.actuator_mask("OVERTEMP"), C.actuator_mask("CMD_TIMEOUT"), C.
 MODES = (*C.requestable_modes, "BOGUS")
 
 
-def interpreted_kernel():
-    """safety_kernel.py run by the interpreter, whether or not its compiled extension shadows it."""
-    source = Path(safety_kernel.__spec__.origin).with_name("safety_kernel.py")
-    loader = importlib.machinery.SourceFileLoader("safety_kernel_interpreted", str(source))
-    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(loader.name, loader))
-    module.__package__ = "palsctl"          # its layout import is relative
-    loader.exec_module(module)
-    return module
-
-
-INTERPRETED = interpreted_kernel()
+INTERPRETED = interpreted(safety_kernel)
 
 
 def compiled_kernel():
