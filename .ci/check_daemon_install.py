@@ -204,17 +204,25 @@ def check_active_wx(prefix: Path) -> None:
         raise Failed(f"install probe under W^X failed (MemoryDenyWriteExecute=yes would too):\n{r.stderr[-4000:]}")
 
 
-# run by the venv's python: where each Cython-compiled kernel module was imported from
+# run by the venv's python with the kernels' module names: where each was imported from
 KERNELS = r"""
-import json
-import palsctl.estimation.kalman_kernel as k
-print(json.dumps({k.__name__: k.__spec__.origin}))
+import importlib, json, sys
+print(json.dumps({n: importlib.import_module(n).__spec__.origin for n in sys.argv[1:]}))
 """
+
+
+def kernel_modules() -> list[str]:
+    """The modules setup.py compiles (its KERNELS: the one list of them)."""
+    text = (Path(__file__).resolve().parent.parent / "setup.py").read_text()
+    return sorted(set(re.findall(r'"(palsctl(?:\.\w+)*\.\w+_kernel)"', text)))
 
 
 @step("compiled kernels")
 def check_kernels(prefix: Path) -> None:
-    r = subprocess.run([str(prefix / "bin" / "python"), "-c", KERNELS], capture_output=True, text=True,
+    names = kernel_modules()
+    if not names:
+        raise Failed("no kernel module found in setup.py's KERNELS")
+    r = subprocess.run([str(prefix / "bin" / "python"), "-c", KERNELS, *names], capture_output=True, text=True,
                        cwd=tempfile.gettempdir(), timeout=60)
     origins = json.loads(r.stdout) if r.returncode == 0 else {}
     print(f"  {origins or r.stderr[-2000:]}")
