@@ -68,23 +68,17 @@ def compute_leg(accel_source: str, n: int) -> dict:
     cfg = parse({"bus": {"channel": "bench-c"}, "control": {"mode": "FF_PID", "accel_source": accel_source}})
     a, b = can.Bus(interface="virtual", channel="bench-c"), can.Bus(interface="virtual", channel="bench-c")
     io = [0]
-    recv, send = a.recv, a.send
 
-    def timed_recv(*args, **kw):
-        t0 = time.perf_counter_ns()
-        try:
-            return recv(*args, **kw)
-        finally:
-            io[0] += time.perf_counter_ns() - t0
+    def timed(method):
+        def call(*args, **kw):
+            t0 = time.perf_counter_ns()
+            try:
+                return method(*args, **kw)
+            finally:
+                io[0] += time.perf_counter_ns() - t0
+        return call
 
-    def timed_send(*args, **kw):
-        t0 = time.perf_counter_ns()
-        try:
-            return send(*args, **kw)
-        finally:
-            io[0] += time.perf_counter_ns() - t0
-
-    a.recv, a.send = timed_recv, timed_send
+    a.recv, a.send = timed(a.recv), timed(a.send)
     sink = QueueSink(256)
     node = make_node(cfg, a, sink, load_calibration(default_calibration_path(), "pals-suv"))
     plant = ScriptedPlant(b)
