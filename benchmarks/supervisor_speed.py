@@ -45,6 +45,23 @@ from palsctl.control.feedforward import default_calibration_path, load_calibrati
 from palsctl.telemetry.sink import QueueSink  # noqa: E402
 
 
+def lockstep(node, plant, m, a, b, sink, cycles: int, period: float) -> None:
+    """``cycles`` lockstep cycles of the daemon's steady turn (daemon_speed.py's scenario): the plant's
+    sensor set, drain, cycle; the sink and the plant's side emptied every 64 cycles; then the buses
+    shut down."""
+    for k in range(cycles):
+        plant.send(m)
+        node.drain(k * period)
+        node.cycle(k * period, period)
+        if k % 64 == 0:
+            sink.take(0.0)
+            while b.recv(timeout=0.0) is not None:
+                pass
+    assert node.decision.mode == "FF_PID", node.decision
+    a.shutdown()
+    b.shutdown()
+
+
 def steady(cycles: int) -> list:
     """(step's kwargs, the command noted after it) of the daemon's cycle, recorded."""
     cfg = parse({"bus": {"channel": "sup-speed"}, "control": {"mode": "FF_PID", "accel_source": "kalman"}})
@@ -69,18 +86,7 @@ def steady(cycles: int) -> list:
         real_note(torque)
 
     sup.step, sup.corners.note_command = step, note
-    period = cfg.loop.period
-    for k in range(cycles):
-        plant.send(m)
-        node.drain(k * period)
-        node.cycle(k * period, period)
-        if k % 64 == 0:
-            sink.take(0.0)
-            while b.recv(timeout=0.0) is not None:
-                pass
-    assert node.decision.mode == "FF_PID", node.decision
-    a.shutdown()
-    b.shutdown()
+    lockstep(node, plant, m, a, b, sink, cycles, cfg.loop.period)
     return [("step", kw, cmd) for kw, cmd in calls]
 
 
@@ -109,18 +115,7 @@ def live(module, cycles: int, channel: str) -> float:
         return d
 
     sup.step = step
-    period = cfg.loop.period
-    for k in range(cycles):
-        plant.send(m)
-        node.drain(k * period)
-        node.cycle(k * period, period)
-        if k % 64 == 0:
-            sink.take(0.0)
-            while b.recv(timeout=0.0) is not None:
-                pass
-    assert node.decision.mode == "FF_PID", node.decision
-    a.shutdown()
-    b.shutdown()
+    lockstep(node, plant, m, a, b, sink, cycles, cfg.loop.period)
     return float(np.median(np.array(times[cycles // 10:]) / 1000))
 
 
