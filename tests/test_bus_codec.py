@@ -88,7 +88,7 @@ def test_encoding_saturates_never_wraps(torque):
     frame = codec.encode("Rocker_Torque_Cmd", {s: torque for s in spec.signals}, 0)
     out = codec.decode_spec(spec, frame)["TorqueFL"]
     assert -300.0 <= out <= 300.0
-    assert out == pytest.approx(min(max(torque, -300.0), 300.0), abs=0.05)
+    assert out == pytest.approx(min(max(torque, -300.0), 300.0), abs=0.05 + 1e-9)   # half a step (0.1 N m), float slack as above
 
 
 def _cantools_encode(spec, values, counter):
