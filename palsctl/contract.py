@@ -228,6 +228,11 @@ class Contract:
         {signal: value in DBC units}}, for the senders of the sensor set."""
         return {message: self.message_to_bus(message, m) for message in self._bus_fields}
 
+    def bus_fields(self, message: str) -> tuple[tuple[str, str, float], ...]:
+        """``message``'s (signal, ControllerInputs field, SI per DBC unit), in
+        the contract's input order; () for a message that carries no input."""
+        return self._bus_fields.get(message, ())
+
     def message_to_bus(self, message: str, m) -> dict[str, float]:
         """``to_bus(m)[message]`` alone (the batch simulator builds only the
         messages due in a period)."""

@@ -246,3 +246,87 @@ def test_values_quantised_in_the_receiver_are_the_codecs(seed, n):
         assert fused.values(name) == apart.values(name)
     with pytest.raises(ValueError):
         fused.on_values(name, dict(values, **{spec.signals[0]: float("nan")}), t, quantise=True)
+
+
+def _batch_receivers():
+    """The batch's receiver (palsctl.runtime.batch) on the compiled and on the
+    interpreted kernel, each with the batch's sensor schedule bound."""
+    from palsctl.runtime.batch import BatchController
+
+    pair = []
+    for module in (rx_kernel, INTERPRETED):
+        b = BatchController()
+        rx = b.reader.rx
+        rx.kernel = module.Receive(rx.lay, rx.layf, rx.msg, CRC_TABLE, rx.chk, rx.chkf, rx.st, rx.tim, rx.val,
+                                   rx.work, rx.limits.max_delta, rx.limits.counter_fail_limit, rx._hout,
+                                   *rx.input_arrays)
+        rx.kernel.bind_offers(*b.offers)
+        b._offer_due = rx.kernel.offer_due
+        pair.append(b)
+    return pair
+
+
+@pytest.mark.skipif(not CYTHON, reason="the compiled receiver is the Cython extension (not built here)")
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 120))
+def test_the_batch_schedule_matches_the_interpreted_source(seed, n):
+    """``offer_due`` (the batch's sensor messages due at t, values from the
+    sample vector, NaN, out-of-range and jumping values, messages withheld)
+    through both kernels: the same result, schedule and receive states."""
+    from palsctl.control.inputs import FIELDS
+
+    compiled, interpreted = _batch_receivers()
+    rng = random.Random(seed)
+    withheld = {m: rng.choice([0.0, 0.05]) for m in rng.sample(C.input_messages, rng.randrange(3))}
+    compiled.withheld = interpreted.withheld = withheld
+    t = 0.0
+    for _ in range(n):
+        t += rng.choice([0.002, 0.002, 0.004, 0.0005, 0.3])
+        sample = np.array([rng.choice([0.0, rng.uniform(-1.0, 1.0), rng.uniform(-50.0, 50.0)]) for _ in FIELDS])
+        if rng.random() < 0.05:
+            sample[rng.randrange(len(FIELDS))] = np.nan
+        for b in (compiled, interpreted):
+            b._sample[:] = sample
+        got = compiled._offer_due(t, 1e-6)
+        assert got == interpreted._offer_due(t, 1e-6)
+        a, b = compiled.reader.rx, interpreted.reader.rx
+        assert np.array_equal(compiled._times, interpreted._times)
+        assert np.array_equal(a.st, b.st) and np.array_equal(a.val, b.val, equal_nan=True)
+        assert np.array_equal(a.tim, b.tim, equal_nan=True)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 120))
+def test_the_batch_schedule_delivers_what_on_values_would(seed, n):
+    """The batch's sensor messages through ``offer_due`` leave the receive
+    states exactly where the message-by-message ``on_values(..., quantise=True)``
+    of ``contract.message_to_bus`` leaves them, each message on its DBC cycle
+    time from t = 0 (Actuator_Health: left to the caller, its bit set)."""
+    from palsctl.control.inputs import ControllerInputs
+    from palsctl.runtime.batch import BatchController
+    from palsctl.runtime.step import GRID_EPS
+
+    b = BatchController()
+    ref = Receiver(CODEC, EXPECTED, RxLimits(b.config.safety.stale_periods, b.config.safety.max_counter_delta),
+                   C.ranges, C.steps)
+    due = {s.name: 0.0 for s in b._send}
+    rng = random.Random(seed)
+    t = 0.0
+    for _ in range(n):
+        t += rng.choice([0.002, 0.002, 0.004, 0.0005])
+        m = ControllerInputs._make(rng.choice([0.0, rng.uniform(-1.0, 1.0), rng.uniform(-50.0, 50.0)])
+                                   for _ in ControllerInputs._fields)
+        b._sample[:] = m
+        python = b._offer_due(t, GRID_EPS)
+        health_due = False
+        for spec in b._send:
+            if t + GRID_EPS >= due[spec.name]:
+                while due[spec.name] <= t + GRID_EPS:
+                    due[spec.name] += spec.period
+                if spec.name == "Actuator_Health":
+                    health_due = True
+                else:
+                    ref.on_values(spec.name, C.message_to_bus(spec.name, m), t, quantise=True)
+        assert bool(python) == health_due and python >= 0
+        assert np.array_equal(b.reader.rx.st, ref.st) and np.array_equal(b.reader.rx.val, ref.val)
+        assert np.array_equal(b.reader.rx.tim, ref.tim, equal_nan=True)

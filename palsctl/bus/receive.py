@@ -288,6 +288,7 @@ class Receiver:
 
     def _bind(self, *inputs) -> None:
         """The arrays bound to the kernel once (``inputs``: ``bind_inputs``' five arrays)."""
+        self.input_arrays = inputs
         self.kernel = K.Receive(self.lay, self.layf, self.msg, CRC_TABLE, self.chk, self.chkf, self.st, self.tim,
                                 self.val, self.work, self.limits.max_delta, self.limits.counter_fail_limit,
                                 self._hout, *inputs)

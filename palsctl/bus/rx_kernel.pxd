@@ -15,6 +15,8 @@ cdef Py_ssize_t S_LAST_COUNTER, S_FRAMES, S_ACCEPTED, S_CRC, S_DLC, S_COUNTER, S
 cdef Py_ssize_t S_SINCE, S_SCORE, S_STATUS, S_VALUES, T_TIMEOUT, T_LAST_VALID
 cdef Py_ssize_t H_INVALID, H_CRC, H_COUNTER, H_RANGE, H_FLAGS
 cdef Py_ssize_t HM_FLAGS, HM_FRAMES, HM_ACCEPTED, HM_CRC, HM_DLC, HM_COUNTER, HM_LOST, HM_RANGE, HM_N
+cdef Py_ssize_t O_STATE, O_FROM_SAMPLE, OT_DUE, OT_PERIOD, OT_WITHHELD
+cdef long long OFFERED_NAN
 cdef long long F_VALID, F_STALE, F_COUNTER_OK
 
 @cython.locals(c=cython.longlong, i=Py_ssize_t)
@@ -55,6 +57,12 @@ cpdef long long receive(long long[:, ::1] lay, double[:, ::1] layf, long long[:,
                         double[::1] val, double[::1] work, long long max_delta, long long fail_limit,
                         Py_ssize_t k, const unsigned char[::1] data, Py_ssize_t n, double t) noexcept
 
+@cython.locals(python=cython.longlong, j=Py_ssize_t, k=Py_ssize_t, s0=Py_ssize_t, ns=Py_ssize_t, s=Py_ssize_t)
+cpdef long long offer_due(double[:, ::1] layf, long long[:, ::1] msg, long long[:, ::1] chk, double[:, ::1] chkf,
+                          long long[:, ::1] st, double[:, ::1] tim, double[::1] val, double[::1] work,
+                          long long[:, ::1] offers, double[:, ::1] times, long long[::1] field, double[::1] factor,
+                          double[::1] sample, double t, double eps) noexcept
+
 @cython.locals(mask=cython.longlong, crc_errors=cython.longlong, counter_errors=cython.longlong,
                range_errors=cython.longlong, k=Py_ssize_t, o=Py_ssize_t, flags=cython.longlong, is_stale=bint, counter_ok=bint)
 cpdef long long health(long long[:, ::1] st, double[:, ::1] tim, long long fail_limit, double t,
@@ -81,8 +89,15 @@ cdef class Receive:
     cdef long long[::1] table, hout, rows, message
     cdef double[::1] val, work, factor, fill, inp
     cdef long long max_delta, fail_limit
+    cdef long long[:, ::1] offers
+    cdef double[:, ::1] times
+    cdef long long[::1] offer_field
+    cdef double[::1] offer_factor, sample
     cpdef long long receive(self, Py_ssize_t k, const unsigned char[::1] data, Py_ssize_t n, double t) noexcept
     cpdef bint quantise(self, Py_ssize_t k) noexcept
     cpdef long long accept(self, Py_ssize_t k, double t) noexcept
     cpdef long long health(self, double t) noexcept
     cpdef void inputs(self) noexcept
+    cpdef void bind_offers(self, long long[:, ::1] offers, double[:, ::1] times, long long[::1] field,
+                           double[::1] factor, double[::1] sample)
+    cpdef long long offer_due(self, double t, double eps) noexcept

@@ -296,6 +296,50 @@ def receive(lay, layf, msg, table, chk, chkf, st, tim, val, work, max_delta, fai
     return accept(msg, chk, chkf, st, tim, val, work, k, t, lost + 1)
 
 
+# a batch sender's schedule (``offer_due``): per message offered, its receive state and where its
+# values come from (int64 [offer, O_*]), its times (float64 [offer, OT_*])
+O_STATE = 0
+O_FROM_SAMPLE = 1
+OFFER_COLUMNS = ("state", "from_sample")
+OT_DUE = 0
+OT_PERIOD = 1
+OT_WITHHELD = 2
+OFFER_TIME_COLUMNS = ("due", "period", "withheld_from")
+OFFERED_NAN = -1
+
+
+def offer_due(layf, msg, chk, chkf, st, tim, val, work, offers, times, field, factor, sample, t, eps):
+    """The batch simulator's bus at ``t`` [s]: every offered message due (its
+    next time ``times[j, OT_DUE]`` reached within ``eps``; the schedule then
+    moves on by whole periods) and not withheld (``t`` before
+    ``times[j, OT_WITHHELD]``) is delivered as a frame that cannot have been
+    corrupted: its signals' values ``sample[field[s]] / factor[s]`` (SI to DBC
+    units, signal row ``s``), quantised as its frame would carry them,
+    counted and accepted (``accept``). A message whose values do not come from
+    the sample (``offers[j, O_FROM_SAMPLE]`` 0: the caller gives them) is not
+    delivered here: its bit ``1 << j`` in the result says it is due. A NaN
+    value: ``OFFERED_NAN`` (negative), nothing after it delivered."""
+    python = 0
+    for j in range(offers.shape[0]):
+        if t + eps >= times[j, OT_DUE]:
+            while times[j, OT_DUE] <= t + eps:
+                times[j, OT_DUE] += times[j, OT_PERIOD]
+            if t < times[j, OT_WITHHELD]:
+                k = offers[j, O_STATE]
+                if offers[j, O_FROM_SAMPLE]:
+                    s0 = msg[k, M_SIG0]
+                    ns = msg[k, M_NSIG]
+                    for s in range(s0, s0 + ns):
+                        work[s] = sample[field[s]] / factor[s]
+                    if not quantise(layf, s0, ns, work, work):
+                        return OFFERED_NAN
+                    st[k, S_FRAMES] += 1
+                    accept(msg, chk, chkf, st, tim, val, work, k, t, 1)
+                else:
+                    python |= 1 << j
+    return python
+
+
 def health(st, tim, fail_limit, t, out):
     """The receive states' health at ``t`` into ``out`` (H_*, then per message
     its flags and counts, HM_*): valid = fresh and a trusted counter. Returns
@@ -404,3 +448,12 @@ class Receive:
     def inputs(self):
         """``inputs`` into ``inp``."""
         inputs(self.st, self.val, self.rows, self.message, self.factor, self.fill, self.inp)
+
+    def bind_offers(self, offers, times, field, factor, sample):
+        """A batch sender's schedule and sample vector for ``offer_due`` (see there)."""
+        self.offers, self.times, self.offer_field, self.offer_factor, self.sample = offers, times, field, factor, sample
+
+    def offer_due(self, t, eps):
+        """``offer_due`` of the bound schedule at ``t`` [s]."""
+        return offer_due(self.layf, self.msg, self.chk, self.chkf, self.st, self.tim, self.val, self.work,
+                         self.offers, self.times, self.offer_field, self.offer_factor, self.sample, t, eps)

@@ -41,12 +41,17 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
+
 from ..config import Config
 from ..contract import contract as default_contract
+from ..bus import rx_kernel as K
 from ..control.feedforward import Calibration
+from ..control.inputs import FIELDS
 from .step import GRID_EPS, ControlStep, InputReader, load_calibration_for
 
 AMBIENT_C = 25.0
+WITHHELD = K.OFFER_TIME_COLUMNS.index("withheld_from")
 
 
 class BatchController:
@@ -61,15 +66,43 @@ class BatchController:
             calibration = load_calibration_for(config)
         self.step = ControlStep(config, calibration, c, compiled=True, gains=gains)
         self.reader = InputReader(config, c)
-        codec = c.codec
-        self._send = tuple(s for s in codec.messages if "PLANT" in s.senders and "PALSCTL" in s.receivers)
-        self._due = [0.0] * len(self._send)     # per message of _send: the next frame's time [s]
+        rx = self.reader.rx
+        # the plant's messages to the controller, each on its DBC cycle time from t = 0 (the receive
+        # kernel's offer_due: the sensor messages' values straight from the sample vector)
+        self._send = tuple(s for s in c.codec.messages if "PLANT" in s.senders and "PALSCTL" in s.receivers)
+        offers = np.zeros((len(self._send), len(K.OFFER_COLUMNS)), np.int64)
+        self._times = np.zeros((len(self._send), len(K.OFFER_TIME_COLUMNS)))
+        field, factor = np.zeros(len(rx.val), np.int64), np.ones(len(rx.val))
+        for j, spec in enumerate(self._send):
+            plan = {signal: (FIELDS.index(f), k) for signal, f, k in c.bus_fields(spec.name)}
+            if plan and set(plan) != set(spec.signals):
+                raise ValueError(f"{spec.name}: signals {sorted(set(spec.signals) - set(plan))} carry no input")
+            offers[j] = rx.index(spec.name), bool(plan)
+            self._times[j] = 0.0, spec.period, math.inf
+            row = rx.states[spec.name].rows.start
+            for i, signal in enumerate(spec.signals if plan else ()):
+                field[row + i], factor[row + i] = plan[signal]
+        self._sample = np.zeros(len(FIELDS))
+        self.offers = (offers, self._times, field, factor, self._sample)     # offer_due's schedule, bound
+        rx.kernel.bind_offers(*self.offers)
+        self._offer_due = rx.kernel.offer_due
         self._health = {sig: (0 if sig.startswith("Fault") else AMBIENT_C)
-                        for sig in codec.spec("Actuator_Health").signals}
+                        for sig in c.codec.spec("Actuator_Health").signals}
         self._t_prev = None
-        self.withheld: dict[str, float] = {}
+        self._withheld: dict[str, float] = {}
         self.reports: dict[str, tuple[float, int]] = {}
         self.health_source = None        # () -> Actuator_Health values, one call per frame (see the module doc)
+
+    @property
+    def withheld(self) -> dict[str, float]:
+        """message -> the time [s] from which it is no longer delivered (set as a whole)."""
+        return self._withheld
+
+    @withheld.setter
+    def withheld(self, withheld: dict[str, float]) -> None:
+        self._withheld = dict(withheld)
+        for j, spec in enumerate(self._send):
+            self._times[j, WITHHELD] = self._withheld.get(spec.name, math.inf)
 
     def _actuator_health(self, t: float) -> dict:
         """This Actuator_Health frame's values: the plant's report (or "no fault"),
@@ -95,17 +128,14 @@ class BatchController:
         the ControllerInputs fields): the gated torque command [N m].
         ``can_state``, ``overruns``, ``requests``: as the daemon's loop passes
         them (``StepInputs``; the studies' scripts)."""
-        c = self.contract
-        rx = self.reader.rx
-        due = self._due
-        for i, spec in enumerate(self._send):
-            if t + GRID_EPS >= due[i]:
-                while due[i] <= t + GRID_EPS:
-                    due[i] += spec.period
-                name = spec.name
-                values = self._actuator_health(t) if name == "Actuator_Health" else c.message_to_bus(name, m)
-                if t < self.withheld.get(name, math.inf):
-                    rx.on_values(name, values, t, quantise=True)
+        self._sample[:] = m
+        python = self._offer_due(t, GRID_EPS)
+        if python:
+            if python < 0:
+                raise ValueError(f"a NaN among the sensor values at t = {t} s: {m}")
+            for j, spec in enumerate(self._send):
+                if python >> j & 1:
+                    self.reader.rx.on_values(spec.name, self._actuator_health(t), t, quantise=True)
         dt = self.step.period if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         return self.step(self.reader.read(t, dt, can_state, 0, overruns, requests)).torque
