@@ -13,7 +13,10 @@ Reports the plant's late ticks, the daemon's overruns, the command latency --
 from the plant sending a sensor set to receiving the first torque command after
 it -- p50/p99/max, and the supervisor as the plant sees it on
 ``Controller_Status``: SAFE transitions per minute and the share of the time
-ACTIVE (after the first ACTIVE).
+ACTIVE (after the first ACTIVE); why it left its rung (its journal), and for
+each SAFE entry the plant's own longest silence in the 100 ms before it
+against the stale timeout (a sender that did not run, not a controller that
+was late), with the hypervisor's steal time over the run (/proc/stat).
 """
 
 from __future__ import annotations
@@ -50,6 +53,11 @@ d = subprocess.Popen([palsctl, "run", "--config", str(cfg)], stderr=subprocess.P
 cyc = cyclictest.start(seconds, round(1e6 * default_period()), priority=50 if fifo else None)   # the daemon's
 done = False
 sent, lat, late, states = [None], [], [0], []      # states: (monotonic time, supervisor state) per Controller_Status
+set_times = []                                     # monotonic time of each sensor set the plant sent
+def cpu_times():                                   # /proc/stat's cpu line: (steal, all) [jiffies]
+    f = [int(x) for x in open("/proc/stat").readline().split()[1:]]
+    return f[7], sum(f[:8])
+cpu0 = cpu_times()
 try:                                               # whatever fails, no burner or daemon outlives the probe
     time.sleep(2.0)
     bus = make_bus(BusConfig("udp_multicast", "239.74.163.2"))
@@ -60,6 +68,7 @@ try:                                               # whatever fails, no burner o
         orig_send(name, values, t)
         if name == "Ride_Height":
             sent[0] = time.monotonic()
+            set_times.append(sent[0])
     def poll(t, timeout):
         if timeout <= 0:
             late[0] += 1
@@ -88,6 +97,7 @@ finally:
     if cyc is not None and not done:
         cyc.kill()
 _, err = d.communicate(timeout=20)
+cpu1 = cpu_times()
 ACTIVE, DEGRADED, SAFE = 1, 2, 3
 first = next((i for i, (_, s) in enumerate(states) if s == ACTIVE), None)
 run = states[first:] if first is not None else []
@@ -109,6 +119,20 @@ for line in err.splitlines():
         reason = re.sub(r"[-+]?\d+(\.\d+)?", "#", m.group(2))[:120]
         why[f"{m.group(1)}: {reason}"] = why.get(f"{m.group(1)}: {reason}", 0) + 1
 out["left_rung"] = sorted(why.items(), key=lambda kv: -kv[1])[:8]
+# each SAFE entry against the plant's own silence just before it (the 100 ms before the Controller_Status
+# frame that first said SAFE): a sensor set missing for longer than the stale timeout is the sender
+# (and whatever stalled it) going quiet, not the controller; and the hypervisor's steal time over the run
+sets = np.array(set_times)
+gaps = []
+for a, b in zip(run, run[1:]):
+    if b[1] == SAFE and a[1] != SAFE:
+        w = sets[(sets > b[0] - 0.1) & (sets <= b[0])]
+        before = sets[sets <= b[0] - 0.1]
+        w = np.concatenate([before[-1:], w])
+        gaps.append(float(np.diff(w).max() * 1e3) if len(w) > 1 else None)
+out["safe_plant_gap_ms"] = gaps
+out["stale_timeout_ms"] = float(sys.argv[6])
+out["steal_share"] = (cpu1[0] - cpu0[0]) / max(cpu1[1] - cpu0[1], 1)
 if cyc is not None:
     text = cyc.communicate(timeout=seconds + 60)[0]
     vals = cyclictest.latencies_us(text)
@@ -135,8 +159,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         probe = Path(tmp) / "probe.py"
         probe.write_text(f"import sys\nsys.path.insert(0, {str(Path(__file__).resolve().parent)!r})\n" + PROBE)
+        from palsctl.config import Config, default_period
+        stale_ms = Config().safety.stale_periods * default_period() * 1e3      # the 2 ms sensor messages'
         argv = [sys.executable, str(probe), str(args.seconds), tmp, args.daemon_clock, str(args.burners),
-                "fifo" if args.fifo else "other"]
+                "fifo" if args.fifo else "other", str(stale_ms)]
         r = run_in_netns([argv], timeout=args.seconds * 3 + 120, workdir=tmp)
     if r.returncodes != [0]:
         print("failed:", r.returncodes, r.stderr[0][-2000:], r.stdout[0][-2000:])
@@ -161,6 +187,13 @@ def main() -> None:
               f"p99 {v['cyclictest_us'][1]:.0f} us, max {v['cyclictest_us'][2]} us")
     for reason, n in v.get("left_rung", []):
         print(f"  {n:4d} x {reason}")
+    gaps = [g for g in v["safe_plant_gap_ms"] if g is not None]
+    if gaps:
+        quiet = sum(g > v["stale_timeout_ms"] for g in gaps)
+        print(f"SAFE entries after the plant itself sent no sensor set for longer than the stale timeout "
+              f"({v['stale_timeout_ms']:.0f} ms): {quiet} of {len(gaps)}; the plant's longest silence in the "
+              f"100 ms before each: {', '.join(f'{g:.1f}' for g in gaps)} ms")
+    print(f"hypervisor steal time over the run (/proc/stat): {100 * v['steal_share']:.1f} % of all CPU time")
 
 
 if __name__ == "__main__":
