@@ -509,4 +509,8 @@ def test_ramp_out_stays_on_the_frame_clock():
     stamps = [p["t_ns"] for _, p, _ in d.sink.take(0.0)]
     last_cycle = d.node.step.t
     assert stamps and max(stamps) <= (last_cycle + 0.1) * 1e9, (max(stamps), last_cycle)
-    assert abs(last_cycle - 300 * 0.002) < 0.05, "the frame time base: one period per trigger"
+    # one period per trigger: a cycle each, and those found waiting behind a trigger (a loop that fell behind
+    # under load: counted as overruns) one period each, without a cycle
+    triggers = 300 - 1 + d.node.overruns
+    assert abs(last_cycle - triggers * 0.002) < 0.05, ("the frame time base: one period per trigger",
+                                                       last_cycle, d.node.overruns)
