@@ -22,14 +22,17 @@ PLANT_SIM = str(Path(sys.executable).with_name("plant-sim"))
 WANT = {f"/pals/pals-suv/{k}" for k in ("plant/truth", "telemetry/estimate", "status")}
 
 
-async def watch(url: str, timeout: float = 120.0) -> set:
-    """Subscribe to WANT once advertised; return the topics that delivered."""
+async def watch(url: str, timeout: float = 120.0, reached_s: float = 0.2) -> set:
+    """Subscribe to WANT once advertised; return the topics that delivered, once
+    each has and the plant's messages are stamped past ``reached_s`` of
+    simulated time (a loaded machine can take seconds to start the clock: a
+    Ctrl-C before that ends a run that never began)."""
     from websockets.asyncio.client import connect
 
     async with connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
-        channels, subs, got = {}, {}, set()
+        channels, subs, got, latest = {}, {}, set(), 0
         end = time.monotonic() + timeout
-        while time.monotonic() < end and got != WANT:
+        while time.monotonic() < end and (got != WANT or latest <= reached_s * 1e9):
             msg = await asyncio.wait_for(ws.recv(), timeout=max(0.1, end - time.monotonic()))
             if isinstance(msg, str):
                 doc = json.loads(msg)
@@ -39,8 +42,11 @@ async def watch(url: str, timeout: float = 120.0) -> set:
                         subs = {i + 1: t for i, t in enumerate(sorted(WANT))}
                         await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                             {"id": i, "channelId": channels[t]} for i, t in subs.items()]}))
-            elif msg[0] == 0x01:
-                got.add(subs[struct.unpack_from("<I", msg, 1)[0]])
+            elif msg[0] == 0x01:           # message data: op, subscription id (u32), log time (u64 ns), payload
+                sub = struct.unpack_from("<I", msg, 1)[0]
+                got.add(subs[sub])
+                if subs[sub].endswith("plant/truth"):        # the payload's stamp: the bench's simulated time
+                    latest = max(latest, json.loads(bytes(msg[13:]))["t_ns"])
         return got
 
 
