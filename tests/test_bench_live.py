@@ -6,10 +6,12 @@ reached, every declared topic within 1 %)."""
 
 import asyncio
 import json
+import queue
 import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -56,14 +58,21 @@ def test_live_bench_serves_foxglove_and_ends_on_ctrl_c(tmp_path):
     proc = subprocess.Popen([PLANT_SIM, "bench", "--live", "-m", "standstill", "--mode", "PID", "--out", str(tmp_path),
                              "--foxglove-port", str(fox), "--zenoh-port", str(zport)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: queue.Queue = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout] + [lines.put(None)], daemon=True)
+    reader.start()
+    seen = []
     try:
-        for line in proc.stdout:
-            if "ws://" in line:
-                break
-        assert f"ws://127.0.0.1:{fox}" in line, line
+        while not seen or seen[-1] is not None and "ws://" not in seen[-1]:
+            seen.append(lines.get(timeout=120))         # the URL is printed once the daemon and plant run
+        assert seen[-1] is not None and f"ws://127.0.0.1:{fox}" in seen[-1], seen
         got = asyncio.run(watch(f"ws://127.0.0.1:{fox}"))
         proc.send_signal(signal.SIGINT)          # Ctrl-C: the run ends early, normally
-        out, _ = proc.communicate(timeout=300)
+        proc.wait(timeout=300)
+        reader.join(timeout=30)                  # its output read to the end (a None last)
+        while seen[-1] is not None:
+            seen.append(lines.get(timeout=30))
+        out = "".join(seen[:-1])
     finally:
         if proc.poll() is None:
             proc.kill()
