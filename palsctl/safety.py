@@ -114,10 +114,13 @@ from enum import IntEnum, IntFlag
 from functools import cache
 from typing import NamedTuple
 
+import numpy as np
+
 from . import safety_kernel as K, safety_layout as L
 from .bus.receive import Health
 from .compiled import compiled as compile_kernel
 from .contract import contract
+from .control.inputs import FIELDS
 from .control.modes import ESTIMATOR, TABLE as MODE_TABLE
 from .safety_layout import (DISAGREE_IMPULSE, DISAGREE_NM, DISAGREE_S, ENVELOPE_FRAMES,  # noqa: F401 (the rules'
                             FOREIGN_HOLD, MIN_CORNERS, REARM_CLEAR_S, SILENT_FRAMES)    # numbers, for callers)
@@ -156,13 +159,13 @@ TIMING_SAFE_RUNGS = ("VIRTUAL_ARB",)     # what a latched late-command cause lea
 CAN_PASSIVE, CAN_BUS_OFF = "error-passive", "bus-off"     # palsctl.bus.canerror states
 # the kernel's cause bits: the watched messages in order, the estimator, a late command
 CAUSES = (*WATCHED, ESTIMATOR, LATE)
+INPUT_MESSAGES = tuple(s.message for s in _C.inputs)     # each input's message, the input vector's order
 if (len(CAUSES) != L.N_CAUSES or CAUSES.index(ESTIMATOR) != L.B_ESTIMATOR or CAUSES.index(LATE) != L.B_LATE
-        or len(MODES) != L.N_RUNGS or max(_C.fault_bits.values()) >= 1 << 32):
-    raise ImportError("palsctl.safety_kernel's layout does not match the contract's messages, modes or faults")
-_WATCHED_BITS = tuple((message, int(Fault[name]), 1 << k) for k, (message, name) in enumerate(WATCHED.items()))
-_INPUT_RANGE, _MODE_REJECTED = int(Fault.INPUT_RANGE), int(Fault.MODE_REJECTED)
+        or len(WATCHED) != L.N_WATCHED or len(MODES) != L.N_RUNGS or max(_C.fault_bits.values()) >= 1 << 32
+        or tuple(s.field for s in _C.inputs) != FIELDS or len(FIELDS) != L.N_INPUTS):
+    raise ImportError("palsctl.safety_kernel's layout does not match the contract's messages, modes, faults "
+                      "or inputs")
 _CAN_FLAGS = {CAN_PASSIVE: L.IN_CAN_PASSIVE, CAN_BUS_OFF: L.IN_CAN_BUS_OFF}
-_LOW32 = (1 << 32) - 1
 
 
 def fault_names(faults: int) -> list[str]:
@@ -215,15 +218,18 @@ def numba_kernel():
     """safety_kernel's functions compiled by numba, with a ``Bound`` over them:
     what the batch simulator runs where the Cython extension is not built
     (``compiled=True``); None where it is built or numba is not installed."""
-    supervise = compile_kernel(K.supervise, (K.recent, K.corners))
-    if supervise is K.supervise:
+    cycle = compile_kernel(K.cycle, (K.recent, K.corners, K.report, K.supervise))
+    if cycle is K.cycle:
         return None
     corners, note = compile_kernel(K.corners, (K.recent,)), compile_kernel(K.note_command)
+    valid = compile_kernel(K.inputs_valid)
 
     class Bound(K.Bound):
-        def supervise(self, t, dt, lost, faults, crc, counter, foreign, overruns, act, flags):
-            return supervise(self.si, self.sf, self.ci, self.cf, t, dt, lost, faults, crc, counter, foreign,
-                             overruns, act, flags)
+        def cycle(self, t, dt, foreign, overruns, act, flags):
+            return cycle(self.si, self.sf, self.ci, self.cf, self.hv, t, dt, foreign, overruns, act, flags)
+
+        def check_inputs(self):
+            return valid(self.si, self.iv, self.hv)
 
         def corners(self, t, reports, measured_new):
             return corners(self.ci, self.cf, t, reports, measured_new)
@@ -261,7 +267,7 @@ class CornerMonitor:
 
     def bind(self, kernel) -> None:
         """Run on ``kernel``'s Bound (a module like safety_kernel: the tests' interpreted one)."""
-        self._k = kernel.Bound(None, None, self._ci, self._cf)
+        self._k = kernel.Bound(None, None, self._ci, self._cf, None, None)
         self._note = self._k.note_command
 
     @property
@@ -404,7 +410,10 @@ class Supervisor:
         si[L.I_STATE], si[L.I_OFF] = State.INIT, MODES.index("OFF")
         for k, name in enumerate(("INPUT_RANGE", "CRC_ERROR", "COUNTER_ERROR", "FOREIGN_SENDER", "OVERRUN",
                                   "ESTIMATOR", "ACTUATOR_FAULT", "TORQUE_INVALID", "CALIBRATION_INVALID",
-                                  "CAN_BUS_OFF", "CAN_ERROR_PASSIVE", "LATE_COMMAND", "LATCHED")):
+                                  "CAN_BUS_OFF", "CAN_ERROR_PASSIVE", "LATE_COMMAND", "LATCHED", None,
+                                  "MODE_REJECTED")):
+            if name is None:             # K_DEGRADE: below
+                continue
             si[L.I_F + k] = Fault[name]
         si[L.I_F + L.K_DEGRADE] = DEGRADE_FAULTS
         si[L.I_ACT_FATAL], si[L.I_ACT_DEGRADE] = ACTUATOR_FATAL, ACTUATOR_DEGRADE
@@ -416,20 +425,23 @@ class Supervisor:
             si[L.I_LADDER + L.N_RUNGS * r:L.I_LADDER + L.N_RUNGS * (r + 1)] = ladder + [-1] * (L.N_RUNGS - len(ladder))
         self.corners = corners if corners is not None else CornerMonitor()
         self.corners.rearm_losses, self.corners.rearm_window = latch_trips, latch_window
-        self._last_range = [0] * len(WATCHED)            # each watched message's range errors so far
-        self._range_total = 0                            # the health report's range errors at the last look
         self._watch_names: tuple | None = None           # the report's names that _watch planned for
-        self._rejected = False                           # a mode request was refused since the last step
+        self._plans: dict = {}                           # names -> the kernel's plan of their report
+        self._hv = np.zeros(L.H_FLAGS + L.HM_N * len(WATCHED), np.int64)   # the kernel's copy of the report
+        self._iv = np.zeros(L.N_INPUTS)                  # the inputs ``inputs_valid`` checks
+        self._rejected = 0                               # IN_REJECTED: a mode request was refused since the last step
         self._pending: list = []
         self._faults: dict = {}                       # faults -> Fault (IntFlag construction is slow)
+        self._decision: Decision | None = None        # the last cycle's, when it had no event (reused unchanged)
         self.bind(numba_kernel() or K if compiled else K)
         self._refresh()
 
     def bind(self, kernel) -> None:
         """Run on ``kernel``'s Bound (a module like safety_kernel: the tests' interpreted one)."""
         self.corners.bind(kernel)
-        self._k = kernel.Bound(self._si, self._sf, self.corners._ci, self.corners._cf)
-        self._supervise = self._k.supervise
+        self._kernel = kernel
+        self._k = kernel.Bound(self._si, self._sf, self.corners._ci, self.corners._cf, self._hv, self._iv)
+        self._step, self._valid_inputs = self._k.step, self._k.valid_inputs
 
     @classmethod
     def from_config(cls, safety, period: float, calibrated: bool, requested: str = "OFF",
@@ -485,6 +497,7 @@ class Supervisor:
         self._rung = None if si[L.I_RUNG] < 0 else MODES[int(si[L.I_RUNG])]
         running = self._state in (State.ACTIVE, State.DEGRADED)
         self._mode = self._rung if running else ("OFF" if self._state == State.FAULT else self.requested)
+        self._decision = None
 
     # --- mode requests ------------------------------------------------------------
     def request_mode(self, mode: str, t: float, source: str = "config") -> bool:
@@ -522,28 +535,42 @@ class Supervisor:
 
     def _reject(self, t: float, message: str) -> bool:
         self._pending.append(Event(t, "warning", message, "mode_rejected"))
-        self._rejected = True
+        self._rejected = L.IN_REJECTED
         return False
 
     # --- the cycle --------------------------------------------------------------
     def _watch(self, names: tuple) -> None:
-        """The watched messages against a health report of ``names`` (the
-        receiver's names, the same tuple every cycle: planned once): the fault
-        and cause bits of those missing from it, and for those in it (watched
-        index, name, fault, cause bit, bit in ``Health.invalid_mask``)."""
-        index = {n: i for i, n in enumerate(names)}
-        faults = lost = bits = 0
-        present = []
-        for k, (name, fault, bit) in enumerate(_WATCHED_BITS):
-            i = index.get(name)
-            if i is None:
-                faults |= fault
-                lost |= bit
-            else:
-                present.append((k, name, fault, bit, 1 << i))
-                bits |= 1 << i
-        self._watch_names, self._watch_missing, self._watch_present, self._watch_bits = \
-            names, (faults, lost), tuple(present), bits
+        """Plan the kernel's reading of a health report of ``names`` (the
+        receiver's names, the same tuple every cycle: planned once; a plan kept
+        per names for hand-built reports): each watched message's row in it,
+        its fault bit, the fault and cause bits of those missing from it, and
+        each input's message row."""
+        plan = self._plans.get(names)
+        if plan is None:
+            index = {n: i for i, n in enumerate(names)}
+            rows = [index.get(name, -1) for name in WATCHED]
+            bits = [int(Fault[fault]) for fault in WATCHED.values()]
+            missing = lost = 0
+            for k, (i, bit) in enumerate(zip(rows, bits)):
+                if i < 0:
+                    missing |= bit
+                    lost |= 1 << k
+            plan = self._plans[names] = np.array(
+                [*rows, *bits, missing, lost, *(index.get(m, -1) for m in INPUT_MESSAGES)], np.int64)
+            if L.H_FLAGS + L.HM_N * len(names) > len(self._hv):
+                self._hv = np.zeros(L.H_FLAGS + L.HM_N * len(names), np.int64)
+                self.bind(self._kernel)
+        self._si[L.I_PLAN:L.I_PLAN_END] = plan
+        self._si[L.I_FRESH] = 1
+        self._watch_names = names
+
+    def inputs_valid(self, m, health: Health) -> bool:
+        """Every input in ``m`` (the cycle's ControllerInputs, or any sequence in
+        FIELDS' order) of a message valid in ``health`` is finite (the kernel's
+        ``inputs_valid``; the fused cycle runs it on the receiver's arrays)."""
+        if health.names is not self._watch_names:
+            self._watch(health.names)
+        return bool(self._valid_inputs(health._summary, m))
 
     def step(self, t: float, dt: float, health: Health, inputs_valid: bool,
              actuator_faults: int = 0, overruns_last_s: int = 0, estimator_ok: bool = True,
@@ -556,54 +583,30 @@ class Supervisor:
         fault confinement (``palsctl.bus.canerror``); ``foreign_frames``: frames
         with our own IDs that we did not send, so far (``BusPort.foreign``);
         ``corner_faults``, ``measured``, ``measured_new``: the corner health
-        inputs (``CornerMonitor.update``; ``actuator_faults`` is their OR)."""
-        crc, counter = health.crc_errors, health.counter_errors     # the report's totals, every message
-        names = health.names
-        fresh = names is not self._watch_names
-        if fresh:
-            self._watch(names)
-        # Fault bits (an int inside the cycle; a Fault out) and the watched messages not valid (the
-        # kernel's cause bits); deny by default: a watched message missing from the report is invalid
-        faults, lost = self._watch_missing
-        present = self._watch_present
-        bad = health.invalid_mask & self._watch_bits
-        if bad:
-            for _, _, fault, bit, hbit in present:
-                if bad & hbit:
-                    faults |= fault
-                    lost |= bit
-        # each watched message's range errors: looked at when the report's total moved (the receiver's
-        # counters never fall, so an unchanged total is no new one), or on a report of other names
-        if fresh or health.range_errors != self._range_total:
-            self._range_total = health.range_errors
-            last = self._last_range
-            for k, name, _, _, _ in present:
-                r = health.range_errors_of(name)
-                if r > last[k]:
-                    faults |= _INPUT_RANGE
-                last[k] = r
-        if self._rejected:
-            faults |= _MODE_REJECTED
-            self._rejected = False
-        flags = ((L.IN_VALID if inputs_valid else 0) | (L.IN_ESTIMATOR_OK if estimator_ok else 0)
-                 | (L.IN_TORQUE_VALID if torque_valid else 0))
+        inputs (``CornerMonitor.update``; ``actuator_faults`` is their OR).
+        The kernel reads the report (``safety_kernel.cycle``): the watched
+        messages' validity and range errors, the error totals. Returns the last
+        cycle's Decision itself when nothing in it changed."""
+        if health.names is not self._watch_names:
+            self._watch(health.names)
+        flags = self._rejected
         if can_state in _CAN_FLAGS:
             flags |= _CAN_FLAGS[can_state]
-        new = measured is not None and measured_new
-        if corner_faults is not None:
-            flags |= L.IN_FAULTS
-        if new:
-            flags |= L.IN_MEASURED | L.IN_MEASURED_NEW
-        if corner_faults is not None or new:
-            self.corners.inputs(corner_faults, measured)
-        r = int(self._supervise(t, dt, lost, faults, crc, counter, foreign_frames, overruns_last_s, actuator_faults,
-                                flags))
-        faults, ev = r & _LOW32, r >> 32
-        events = self._events(ev, t, faults, inputs_valid, foreign_frames) if ev or self._pending else ()
+        self._rejected = 0
+        r = int(self._step(health._summary, t, dt, foreign_frames, overruns_last_s, actuator_faults, inputs_valid,
+                           estimator_ok, torque_valid, flags, corner_faults, measured if measured_new else None))
+        ev = r >> 32
+        if not ev and self._decision is not None and not self._pending:
+            return self._decision
+        faults = r & L.LOW32
+        events = self._events(ev, t, faults, inputs_valid, foreign_frames) if ev & L.EV_EVENTS or self._pending \
+            else ()
         fault = self._faults.get(faults)
         if fault is None:
             fault = self._faults[faults] = Fault(faults)
-        return Decision(self._state, self._mode, self._sv[L.F_SCALE], fault, events)
+        d = Decision(self._state, self._mode, self._sv[L.F_SCALE], fault, events)
+        self._decision = None if events else d
+        return d
 
     def _events(self, ev: int, t: float, faults: int, inputs_valid: bool, foreign_frames: int) -> tuple:
         """The cycle's events, in the order the old checks ran, from what the kernel changed (``ev``)."""

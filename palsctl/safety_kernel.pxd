@@ -30,6 +30,9 @@ cdef long EV_FOREIGN, EV_CORNER, EV_LATCH
 cdef long EV_RUNG, EV_STATE, EV_CHANGED, IN_VALID, IN_ESTIMATOR_OK, IN_TORQUE_VALID, IN_FAULTS
 cdef long IN_MEASURED, IN_MEASURED_NEW
 cdef long IN_CAN_PASSIVE, IN_CAN_BUS_OFF
+cdef long N_WATCHED, N_INPUTS, LOW32, H_INVALID, H_CRC, H_COUNTER, H_RANGE, H_FLAGS, HM_N, HM_RANGE
+cdef long K_MODE_REJECTED, I_WATCH_ROW, I_WATCH_FAULT, I_LAST_RANGE, I_MISSING_FAULTS, I_MISSING_LOST
+cdef long I_RANGE_TOTAL, I_FRESH, I_LAST_FAULTS, I_INPUT_ROW, EV_OUTPUT, IN_REJECTED
 
 cpdef void rearm_corners(long[::1] ci, double[::1] cf) noexcept
 
@@ -52,11 +55,27 @@ cpdef bint corners(long[::1] ci, double[::1] cf, double t, bint reports, bint me
 cpdef long supervise(long[::1] si, double[::1] sf, long[::1] ci, double[::1] cf, double t, double dt, long lost,
                      long faults, long crc, long counter, long foreign, long overruns, long act, long flags) noexcept
 
+@cython.locals(invalid=long, faults=long, lost=long, k=Py_ssize_t, row=long, n=long)
+cpdef long report(long[::1] si, long[::1] hout) noexcept
+
+@cython.locals(invalid=long, i=Py_ssize_t, row=long, v=double)
+cpdef bint inputs_valid(long[::1] si, double[::1] inp, long[::1] hout) noexcept
+
+@cython.locals(r=long, faults=long, scale=double, out=long)
+cpdef long cycle(long[::1] si, double[::1] sf, long[::1] ci, double[::1] cf, long[::1] hout, double t, double dt,
+                 long foreign, long overruns, long act, long flags) noexcept
+
+@cython.final
 cdef class Bound:
-    cdef long[::1] si, ci
-    cdef double[::1] sf, cf
-    cpdef long supervise(self, double t, double dt, long lost, long faults, long crc, long counter, long foreign,
-                         long overruns, long act, long flags) noexcept
+    cdef long[::1] si, ci, hv
+    cdef double[::1] sf, cf, iv
+    @cython.locals(k=Py_ssize_t, i=Py_ssize_t, row=long, o=Py_ssize_t)
+    cpdef long step(self, list summary, double t, double dt, long foreign, long overruns, long act, bint valid,
+                    bint estimator_ok, bint torque_valid, long flags, object faults, object measured) except? -1
+    cpdef long cycle(self, double t, double dt, long foreign, long overruns, long act, long flags) noexcept
+    @cython.locals(i=Py_ssize_t)
+    cpdef bint valid_inputs(self, list summary, object m) except? -1
+    cpdef bint check_inputs(self) noexcept
     cpdef bint corners(self, double t, bint reports, bint measured_new) noexcept
     cpdef void note_command(self, double t0, double t1, double t2, double t3) noexcept
     cpdef void inputs(self, long f0, long f1, long f2, long f3, double m0, double m1, double m2, double m3) noexcept

@@ -21,7 +21,15 @@ way in all three.
 
 Masks: a *cause* is a watched message (bit k for ``palsctl.safety.WATCHED``'s
 k-th), the estimator (``B_ESTIMATOR``) or a late command (``B_LATE``); a rung
-index is its position in the contract's modes; corner bit i is corner i."""
+index is its position in the contract's modes; corner bit i is corner i.
+
+The cycle's inputs come as the receiver's arrays: the health report ``hout``
+(``palsctl.bus.rx_kernel.health``'s summary, H_*/HM_*: the invalid messages as
+bits, the error totals, each message's counts) and the input vector ``inp``
+(``rx_kernel.inputs``': the controller inputs in SI, ``control.inputs.FIELDS``'
+order); ``palsctl.safety`` plans once, per report's message names, where the
+watched messages and each input's message sit in it (``si[I_WATCH_ROW:]``,
+``si[I_INPUT_ROW:]``)."""
 
 import numpy as np
 
@@ -42,7 +50,10 @@ from .safety_layout import (NAN, INF, DISAGREE_NM, DISAGREE_S, DISAGREE_IMPULSE,
                             G_EV_EXCESS, G_LAST_T, G_REARM_WINDOW, G_FULL_SCALE, G_OUTSIDE, G_CMD, G_LOSS_T, N_CF,
                             EV_FOREIGN, EV_CORNER, EV_LATCH, EV_RUNG, EV_STATE, EV_CHANGED, IN_VALID,
                             IN_ESTIMATOR_OK, IN_TORQUE_VALID, IN_FAULTS, IN_MEASURED, IN_MEASURED_NEW,
-                            IN_CAN_PASSIVE, IN_CAN_BUS_OFF)
+                            IN_CAN_PASSIVE, IN_CAN_BUS_OFF, N_WATCHED, N_INPUTS, LOW32, H_INVALID, H_CRC, H_COUNTER,
+                            H_RANGE, H_FLAGS, HM_N, HM_RANGE, K_MODE_REJECTED, I_WATCH_ROW, I_WATCH_FAULT,
+                            I_LAST_RANGE, I_MISSING_FAULTS, I_MISSING_LOST, I_RANGE_TOTAL, I_FRESH, I_LAST_FAULTS,
+                            I_INPUT_ROW, EV_OUTPUT, IN_REJECTED)
 
 
 def supervisor_arrays():
@@ -413,19 +424,126 @@ def supervise(si, sf, ci, cf, t, dt, lost, faults, crc, counter, foreign, overru
     return faults | (ev << 32)
 
 
+def report(si, hout):
+    """The health report ``hout`` read for the watched messages (their rows
+    ``si[I_WATCH_ROW:]``; deny by default: one missing from the report counts as
+    invalid): the fault bits of those not valid and of new range errors (each
+    message's looked at when the report's total moved -- the receiver's counts
+    never fall -- or on a new plan), with their cause bits above bit 32."""
+    invalid = hout[H_INVALID]
+    faults = si[I_MISSING_FAULTS]
+    lost = si[I_MISSING_LOST]
+    for k in range(N_WATCHED):
+        row = si[I_WATCH_ROW + k]
+        if row >= 0 and (invalid >> row) & 1:
+            faults |= si[I_WATCH_FAULT + k]
+            lost |= 1 << k
+    if si[I_FRESH] or hout[H_RANGE] != si[I_RANGE_TOTAL]:
+        si[I_FRESH] = 0
+        si[I_RANGE_TOTAL] = hout[H_RANGE]
+        for k in range(N_WATCHED):
+            row = si[I_WATCH_ROW + k]
+            if row >= 0:
+                n = hout[H_FLAGS + HM_N * row + HM_RANGE]
+                if n > si[I_LAST_RANGE + k]:
+                    faults |= si[I_F + K_INPUT_RANGE]
+                si[I_LAST_RANGE + k] = n
+    return faults | (lost << 32)
+
+
+def inputs_valid(si, inp, hout):
+    """Every input of a valid message is finite: ``inp[i]`` for each input whose
+    message is in the report (row ``si[I_INPUT_ROW + i]``) and valid in
+    ``hout`` (NaN or an infinity only from messages the ladder skips)."""
+    invalid = hout[H_INVALID]
+    for i in range(N_INPUTS):
+        row = si[I_INPUT_ROW + i]
+        if row >= 0 and not (invalid >> row) & 1:
+            v = inp[i]
+            if not v - v == 0.0:           # NaN or an infinity
+                return False
+    return True
+
+
+def cycle(si, sf, ci, cf, hout, t, dt, foreign, overruns, act, flags):
+    """One supervisor cycle (``Supervisor.step``) on the health report ``hout``:
+    ``report``, the refused mode request (``IN_REJECTED`` in ``flags``), then
+    ``supervise`` with the report's CRC and counter totals (the other
+    arguments are ``supervise``'s). Returns the cycle's fault bits with the
+    ``EV_*`` bits above bit 32, ``EV_OUTPUT`` among them when the fault bits or
+    the scale differ from the last cycle's."""
+    r = report(si, hout)
+    faults = r & LOW32
+    if flags & IN_REJECTED:
+        faults |= si[I_F + K_MODE_REJECTED]
+    scale = sf[F_SCALE]
+    out = supervise(si, sf, ci, cf, t, dt, r >> 32, faults, hout[H_CRC], hout[H_COUNTER], foreign, overruns, act,
+                    flags)
+    faults = out & LOW32
+    if faults != si[I_LAST_FAULTS] or sf[F_SCALE] != scale:
+        out |= EV_OUTPUT << 32
+    si[I_LAST_FAULTS] = faults
+    return out
+
+
 class Bound:
     """A supervisor's (and its corner monitor's) arrays bound to the kernels
     once (handing a compiled kernel a numpy array costs a buffer acquisition;
     a bound one nothing): the caller's arrays, written in place (keep them;
-    never rebind them). ``si``, ``sf`` may be None for a corner monitor alone."""
+    never rebind them). ``hv``: the supervisor's copy of a health report
+    (``hout``'s layout, as far as the kernel reads it); ``iv``: an input vector.
+    ``si``, ``sf``, ``hv``, ``iv`` may be None for a corner monitor alone."""
 
-    def __init__(self, si, sf, ci, cf):
-        self.si, self.sf, self.ci, self.cf = si, sf, ci, cf
+    def __init__(self, si, sf, ci, cf, hv, iv):
+        self.si, self.sf, self.ci, self.cf, self.hv, self.iv = si, sf, ci, cf, hv, iv
 
-    def supervise(self, t, dt, lost, faults, crc, counter, foreign, overruns, act, flags):
-        """``supervise`` on the bound arrays."""
-        return supervise(self.si, self.sf, self.ci, self.cf, t, dt, lost, faults, crc, counter, foreign, overruns,
-                         act, flags)
+    def step(self, summary, t, dt, foreign, overruns, act, valid, estimator_ok, torque_valid, flags, faults,
+             measured):
+        """``cycle`` on a health report given as its summary (the list of
+        ``hout``'s figures that ``bus.receive.Health`` holds), copied into ``hv``
+        as far as ``report`` reads it (the totals, the watched messages' range
+        errors); ``valid``, ``estimator_ok``, ``torque_valid`` and ``flags`` (the
+        other ``IN_*`` bits) its flags; ``faults``: this cycle's corner reports
+        (four Actuator_Health bit fields; None: not valid), ``measured``: a new
+        Actuator_Status frame's torques [N m] x4 (None: none)."""
+        for k in range(H_FLAGS):
+            self.hv[k] = summary[k]
+        for k in range(N_WATCHED):
+            row = self.si[I_WATCH_ROW + k]
+            if row >= 0:
+                o = H_FLAGS + HM_N * row + HM_RANGE
+                self.hv[o] = summary[o]
+        if valid:
+            flags |= IN_VALID
+        if estimator_ok:
+            flags |= IN_ESTIMATOR_OK
+        if torque_valid:
+            flags |= IN_TORQUE_VALID
+        if faults is not None:
+            flags |= IN_FAULTS
+            for i in range(4):
+                self.ci[C_FAULTS + i] = faults[i]
+        if measured is not None:
+            flags |= IN_MEASURED | IN_MEASURED_NEW
+            for i in range(4):
+                self.cf[G_MEAS + i] = measured[i]
+        return self.cycle(t, dt, foreign, overruns, act, flags)
+
+    def cycle(self, t, dt, foreign, overruns, act, flags):
+        """``cycle`` on the bound arrays (``hv`` the report)."""
+        return cycle(self.si, self.sf, self.ci, self.cf, self.hv, t, dt, foreign, overruns, act, flags)
+
+    def valid_inputs(self, summary, m):
+        """``inputs_valid`` of the inputs ``m`` (a sequence in FIELDS' order,
+        copied into ``iv``) against a health report's summary (as ``step``'s)."""
+        self.hv[H_INVALID] = summary[H_INVALID]
+        for i in range(N_INPUTS):
+            self.iv[i] = m[i]
+        return self.check_inputs()
+
+    def check_inputs(self):
+        """``inputs_valid`` on the bound arrays."""
+        return inputs_valid(self.si, self.iv, self.hv)
 
     def corners(self, t, reports, measured_new):
         """``corners`` on the bound arrays."""

@@ -4,6 +4,8 @@ figures, the layout of the kernel's arrays (named indices) and the bits it
 takes and returns. A plain module, never compiled: the compiled kernel reads
 these as C constants (its ``.pxd`` types them), Python as module attributes."""
 
+from .bus import rx_kernel as _RX
+
 NAN = float("nan")        # "none" in a float slot (a time not set); x != x tests for it
 INF = float("inf")
 
@@ -29,9 +31,21 @@ REARM_CLEAR_S = 0.3       # [s] a corner lost by its own OVERCURRENT/SENSOR repo
 FOREIGN_HOLD = 1.0        # [s] FOREIGN_SENDER stays this long after the last foreign frame
 TIMES = 1000              # recent trip (loss) times kept per cause (corner): the configuration's most latch_trips
 N_RUNGS = 5               # the contract's modes (palsctl.safety checks)
+N_WATCHED = 8             # the watched messages (palsctl.safety.WATCHED)
 N_CAUSES = 10             # 8 watched messages, the estimator, a late command
 B_ESTIMATOR = 8
 B_LATE = 9
+N_INPUTS = 21             # the input vector's fields (palsctl.control.inputs.FIELDS; palsctl.safety checks)
+LOW32 = (1 << 32) - 1     # the fault bits of a kernel's result (what changed, or the lost causes, above them)
+
+# --- the health report the kernel reads: the rx kernel's summary ``hout`` (palsctl.bus.rx_kernel's H_*/HM_*:
+# the invalid messages as bits, the CRC/counter/range totals, then HM_N figures per message); taken from its
+# column names (the compiled rx kernel's constants are C values it does not export)
+H_INVALID, H_CRC, H_COUNTER, H_RANGE = (_RX.HEALTH_COLUMNS.index(c) for c in
+                                        ("invalid_mask", "crc_errors", "counter_errors", "range_errors"))
+H_FLAGS = len(_RX.HEALTH_COLUMNS)                  # message k's figures start at H_FLAGS + HM_N * k
+HM_N = len(_RX.HEALTH_MESSAGE_COLUMNS)
+HM_RANGE = _RX.HEALTH_MESSAGE_COLUMNS.index("range_errors")
 
 # --- the supervisor's int64 array ``si`` ------------------------------------------------------------------
 # state
@@ -49,13 +63,26 @@ I_RECOVERY, I_OVERRUN_LIMIT, I_LATCH_TRIPS, I_CALIBRATED = range(40, 44)
 I_ST_INIT, I_ST_ACTIVE, I_ST_DEGRADED, I_ST_SAFE, I_ST_FAULT, I_OFF = range(44, 50)   # state codes, OFF's rung
 I_F = 50                  # fault bits, by the K_* below
 K_INPUT_RANGE, K_CRC, K_COUNTER, K_FOREIGN, K_OVERRUN, K_ESTIMATOR, K_ACTUATOR, K_TORQUE, K_CALIBRATION, \
-    K_CAN_BUS_OFF, K_CAN_PASSIVE, K_LATE, K_LATCHED, K_DEGRADE = range(14)
-I_ACT_FATAL, I_ACT_DEGRADE = 64, 65      # Actuator_Health bits: the corner is lost; derating, timeout
+    K_CAN_BUS_OFF, K_CAN_PASSIVE, K_LATE, K_LATCHED, K_DEGRADE, K_MODE_REJECTED = range(15)
+I_ACT_FATAL, I_ACT_DEGRADE = 66, 67      # Actuator_Health bits: the corner is lost; derating, timeout
 I_NEEDS = 70              # [N_RUNGS] the causes each rung needs
 I_RUNG_CAL = 75           # [N_RUNGS] the rung needs a calibration
 I_TIMING_SAFE = 80        # [N_RUNGS] the rung copes with late commands (what a latched LATE_COMMAND leaves)
 I_LADDER = 85             # [N_RUNGS x N_RUNGS] each requested mode's rungs, best first, -1 after the last
-N_SI = I_LADDER + N_RUNGS * N_RUNGS
+# the health report's plan (palsctl.safety writes it, [I_PLAN:I_PLAN_END], for the report's message names)
+I_PLAN = 110
+I_WATCH_ROW = 110         # [N_WATCHED] each watched message's row in the report (-1: missing from it)
+I_WATCH_FAULT = 118       # [N_WATCHED] its fault bit
+I_MISSING_FAULTS = 126    # the fault bits of the watched messages missing from the report (deny by default)
+I_MISSING_LOST = 127      # their cause bits
+I_INPUT_ROW = 128         # [N_INPUTS] each input's message row in the report (-1: not in it, not checked)
+I_PLAN_END = I_INPUT_ROW + N_INPUTS
+# what the cycle keeps of the report
+I_FRESH = 150             # a new plan: look at every watched message's range errors on the next cycle
+I_LAST_RANGE = 151        # [N_WATCHED] each watched message's range errors at the last look
+I_RANGE_TOTAL = 159       # the report's range errors at the last look
+I_LAST_FAULTS = 160       # the last cycle's fault bits (a Decision changed: EV_OUTPUT)
+N_SI = 161
 # the supervisor's float64 array ``sf``
 F_SCALE, F_FOREIGN_T, F_RAMP, F_DEADLINE, F_LATCH_WINDOW = range(5)
 F_LATCH_T = 8             # [N_CAUSES] when each cause latched
@@ -99,6 +126,8 @@ EV_LATCH = 4              # causes latched (si[I_NEW_LATCHED])
 EV_RUNG = 8               # a rung change with an event (from I_PREV_RUNG)
 EV_STATE = 16             # a state change (from I_PREV_STATE)
 EV_CHANGED = 32           # the state or the rung changed
+EV_OUTPUT = 64            # the fault bits or the scale differ from the last cycle's (``cycle`` only)
+EV_EVENTS = EV_FOREIGN | EV_CORNER | EV_LATCH | EV_RUNG | EV_STATE | EV_CHANGED    # Python has work to do
 # supervise's ``flags``
 IN_VALID, IN_ESTIMATOR_OK, IN_TORQUE_VALID, IN_FAULTS, IN_MEASURED, IN_MEASURED_NEW, IN_CAN_PASSIVE, \
-    IN_CAN_BUS_OFF = 1, 2, 4, 8, 16, 32, 64, 128
+    IN_CAN_BUS_OFF, IN_REJECTED = 1, 2, 4, 8, 16, 32, 64, 128, 256     # IN_REJECTED: a mode request was refused

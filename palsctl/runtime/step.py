@@ -250,7 +250,7 @@ class ControlStep:
         if overruns:
             self._note_overruns(t, overruns)
         finite = all_finite(m)
-        valid = finite or self._finite_where_valid(m, health)     # NaN only from messages the ladder skips
+        valid = finite or sup.inputs_valid(m, health)     # NaN only from messages the ladder skips
         act_faults = 0
         if corner_faults is not None:
             if corner_faults is not self._corner_faults:     # the reader hands on the same tuple until it changes
@@ -334,8 +334,3 @@ class ControlStep:
             return m
         reads = MODE_TABLE[rung].reads
         return m._replace(**{f: 0.0 for f in m._fields if f not in reads})
-
-    def _finite_where_valid(self, m, health) -> bool:
-        msgs = health.messages
-        return all(math.isfinite(getattr(m, s.field)) for s in self.contract.inputs
-                   if s.message in msgs and msgs[s.message].valid)
