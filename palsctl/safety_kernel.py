@@ -460,7 +460,7 @@ def inputs_valid(si, inp, hout):
         row = si[I_INPUT_ROW + i]
         if row >= 0 and not (invalid >> row) & 1:
             v = inp[i]
-            if not v - v == 0.0:           # NaN or an infinity
+            if not abs(v) < INF:           # NaN or an infinity
                 return False
     return True
 

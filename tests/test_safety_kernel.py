@@ -12,6 +12,7 @@ The compiled kernel is the one the wheel builds (Cython, from the .py and its
 where it is not built, numba's compilation of the same source. A stale
 extension (the .py edited, not rebuilt) fails here."""
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -24,10 +25,12 @@ from palsctl import safety, safety_kernel
 from palsctl.bus.receive import Health, MessageHealth
 from palsctl.config import Config
 from palsctl.contract import contract
+from palsctl.control.inputs import FIELDS, ControllerInputs
 from source_first import interpreted
 
 C = contract()
 NAMES = tuple(safety.WATCHED)
+RX_NAMES = tuple(s.name for s in C.codec.received_by("PALSCTL"))     # the daemon's health report
 FAULT_BITS = (0, C.actuator_mask("OVERTEMP"), C.actuator_mask("CMD_TIMEOUT"), C.actuator_mask("OVERCURRENT"),
               C.actuator_mask("SENSOR"))
 MODES = (*C.requestable_modes, "BOGUS")
@@ -228,3 +231,68 @@ def test_a_corner_lost_from_outside_is_lost_to_the_kernel():
     d = sup.step(0.012, 0.002, h, True)
     assert safety.Fault.ACTUATOR_FAULT in d.faults and sup.corners.mask == 4 and d.state.name == "DEGRADED"
     assert d.scale > 0.0, "the torque is kept"
+
+
+def finite_where_valid(m, health) -> bool:
+    """The inputs-valid flag as the control step computed it before the kernel
+    (every input of a message valid in the report finite): the reference."""
+    msgs = health.messages
+    return all(math.isfinite(getattr(m, s.field)) for s in C.inputs if s.message in msgs and msgs[s.message].valid)
+
+
+def report_of(order, present, valid) -> Health:
+    """A hand-built report of the receiver's messages in ``order``, those ``present``, each ``valid`` or stale."""
+    return Health(0.0, {n: MessageHealth(n, v, not v, True, 0.0, 1, 1, 0, 0, 0, 0, 0)
+                        for n, p, v in zip(order, present, valid) if p}, 0, 0)
+
+
+VALUE = st.one_of(st.floats(-1e3, 1e3), st.sampled_from([math.nan, math.inf, -math.inf]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(order=st.permutations(RX_NAMES), present=st.lists(st.booleans(), min_size=9, max_size=9),
+       valid=st.lists(st.booleans(), min_size=9, max_size=9),
+       values=st.lists(VALUE, min_size=len(FIELDS), max_size=len(FIELDS)))
+def test_inputs_valid_is_every_input_of_a_valid_message_finite(order, present, valid, values):
+    """``safety_kernel.inputs_valid`` (through ``Supervisor.inputs_valid``) over
+    reports of any order and subset of the receiver's messages, valid or not,
+    and inputs with NaN and infinities anywhere: the reference's answer,
+    interpreted and compiled alike."""
+    h, m = report_of(order, present, valid), ControllerInputs(*values)
+    want = finite_where_valid(m, h)
+    sup = _supervisors(safety, True, "PID")
+    for kernel in (INTERPRETED,) + ((COMPILED[1],) if COMPILED else ()):
+        sup.bind(kernel)
+        assert sup.inputs_valid(m, h) is want, kernel
+
+
+def test_the_decision_is_the_last_one_while_nothing_changes():
+    """A cycle that changes nothing in the Decision (state, mode, fault bits,
+    scale, no event) returns the previous one itself; a change -- the scale
+    ramping, a fault bit, an event -- a new one."""
+    sup = _supervisors(safety, True, "PID", recovery_cycles=1)
+    h = report_of(RX_NAMES, [True] * 9, [True] * 9)
+    t = 0.0
+    ds = []
+    for _ in range(40):                         # INIT -> ACTIVE, the scale ramping up to 1 over 0.04 s
+        t += 0.002
+        ds.append(sup.step(t, 0.002, h, True))
+    assert ds[-1].state.name == "ACTIVE" and ds[-1].scale == 1.0
+    ramp = [d for d in ds if 0.0 < d.scale < 1.0]
+    assert len(ramp) > 10 and len({id(d) for d in ramp}) == len(ramp), "every step of the ramp its own Decision"
+    assert ds[-1] is ds[-2] is ds[-10], "the steady cycle's Decision is the previous one"
+    t += 0.002
+    d = sup.step(t, 0.002, h, True, estimator_ok=False)          # a fault bit
+    assert d is not ds[-1] and safety.Fault.ESTIMATOR in d.faults
+    t += 0.002
+    assert sup.step(t, 0.002, h, True, estimator_ok=False) is d
+    t += 0.002
+    back = sup.step(t, 0.002, h, True)
+    assert back is not d and back == ds[-1]
+    sup.request_mode("BOGUS", t, "test")                          # a refused request: an event, a fault bit
+    t += 0.002
+    refused = sup.step(t, 0.002, h, True)
+    assert refused.events and safety.Fault.MODE_REJECTED in refused.faults
+    t += 0.002
+    after = sup.step(t, 0.002, h, True)
+    assert after is not refused and after == back, "an event is never handed on twice"
