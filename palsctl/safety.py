@@ -94,12 +94,16 @@ if such frames persist the message goes stale like a silent one. Every
 transition, rung change, latch and refused mode request is an event with a
 reason. Pure: time and health are passed in.
 
-Numerics: the cycle's arithmetic (rung choice, streaks, trips, latches, state,
-ramp, the corners' plausibility) is ``safety_kernel``, over flat arrays that
-the classes here allocate once; the wheel compiles it with Cython (the
-daemon's path). The classes write a cycle's inputs in, call it, and build
-events, their reasons and the dict/set views (``CornerMonitor.lost``...) only
-when the kernel says something changed.
+Numerics: the cycle's arithmetic (the health report read for the watched
+messages -- validity, new range errors, the error totals --, rung choice,
+streaks, trips, latches, state, ramp, the corners' plausibility; the
+inputs-valid check) is ``safety_kernel``, over flat arrays that the classes
+here allocate once, reading the health report in the receiver kernel's layout;
+the wheel compiles it with Cython (the daemon's path). The classes plan where
+the watched messages sit in a report once per report's names, hand a cycle's
+inputs in with one call, and build events, their reasons and the dict/set
+views (``CornerMonitor.lost``...) only when the kernel says something changed;
+a cycle that changed nothing in its ``Decision`` returns the previous one.
 
 ``control.gate.gate`` is the last word on every torque command: non-finite ->
 zero (and a fault), the supervisor's ramp scale, the per-corner limits and the
@@ -191,7 +195,7 @@ class Event:
     kind: str = "transition"     # what the journal rate-limits by: "transition", "mode", "mode_rejected", "latch"
 
 
-class Decision(NamedTuple):           # one per cycle: a tuple is cheap to build
+class Decision(NamedTuple):           # the cycle's (the previous one itself when nothing in it changed)
     state: State
     mode: str           # the rung that runs this cycle (the requested mode or a lower one)
     scale: float        # 0..1 applied to the controller's torques
