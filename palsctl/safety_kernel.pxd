@@ -1,6 +1,8 @@
 # Cython's types for safety_kernel.py (pure-Python mode: this file augments the
 # .py, which stays plain Python; setup.py compiles the pair at wheel build).
-# Arrays: C-contiguous int64 (long on LP64 Linux) and float64 memoryviews;
+# Arrays: C-contiguous int64 (long on LP64 Linux) and float64 memoryviews; the
+# health report as the rx kernel types it (long long: rx_kernel.pxd's ``out``),
+# so that a compiled caller hands the receiver's own view through;
 # indices, masks and figures: C scalars.
 import cython
 
@@ -56,18 +58,19 @@ cpdef long supervise(long[::1] si, double[::1] sf, long[::1] ci, double[::1] cf,
                      long faults, long crc, long counter, long foreign, long overruns, long act, long flags) noexcept
 
 @cython.locals(invalid=long, faults=long, lost=long, k=Py_ssize_t, row=long, n=long)
-cpdef long report(long[::1] si, long[::1] hout) noexcept
+cpdef long report(long[::1] si, long long[::1] hout) noexcept
 
 @cython.locals(invalid=long, i=Py_ssize_t, row=long, v=double)
-cpdef bint inputs_valid(long[::1] si, double[::1] inp, long[::1] hout) noexcept
+cpdef bint inputs_valid(long[::1] si, double[::1] inp, long long[::1] hout) noexcept
 
 @cython.locals(r=long, faults=long, scale=double, out=long)
-cpdef long cycle(long[::1] si, double[::1] sf, long[::1] ci, double[::1] cf, long[::1] hout, double t, double dt,
-                 long foreign, long overruns, long act, long flags) noexcept
+cpdef long cycle(long[::1] si, double[::1] sf, long[::1] ci, double[::1] cf, long long[::1] hout, double t,
+                 double dt, long foreign, long overruns, long act, long flags) noexcept
 
 @cython.final
 cdef class Bound:
-    cdef long[::1] si, ci, hv
+    cdef long[::1] si, ci
+    cdef long long[::1] hv
     cdef double[::1] sf, cf, iv
     @cython.locals(k=Py_ssize_t, i=Py_ssize_t, row=long, o=Py_ssize_t)
     cpdef long step(self, list summary, double t, double dt, long foreign, long overruns, long act, bint valid,

@@ -21,8 +21,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import safety_oracle
-from palsctl import safety, safety_kernel
-from palsctl.bus.receive import Health, MessageHealth
+from palsctl import safety, safety_kernel, safety_layout as L
+from palsctl.bus.receive import Health, MessageHealth, Receiver, RxLimits
 from palsctl.config import Config
 from palsctl.contract import contract
 from palsctl.control.inputs import FIELDS, ControllerInputs
@@ -296,3 +296,48 @@ def test_the_decision_is_the_last_one_while_nothing_changes():
     t += 0.002
     after = sup.step(t, 0.002, h, True)
     assert after is not refused and after == back, "an event is never handed on twice"
+
+
+@pytest.mark.parametrize("kernel", [safety_kernel, INTERPRETED], ids=["as-imported", "interpreted"])
+def test_the_kernel_reads_the_receivers_own_arrays(kernel):
+    """What a fused cycle relies on: ``cycle`` and ``inputs_valid`` handed the
+    receiver's own health report (``hout``) and input vector decide as
+    ``Supervisor.step`` and ``Supervisor.inputs_valid`` do on the cycle's Health
+    snapshot (every slot of the arrays alike), the receiver fed messages that
+    arrive on their periods, fall silent and come back, and carry values out
+    of range; the vector with NaN anywhere now and then."""
+    rng = np.random.default_rng(7)
+    rx = Receiver.for_node(C.codec, "PALSCTL", RxLimits(), C.ranges, C.steps)
+    inp = C.bind_inputs(rx, set(C.input_messages) - set(safety.REQUIRED))
+    snapshot, direct = (_supervisors(safety, True, "FF_PID", recovery_cycles=3) for _ in range(2))
+    snapshot.bind(kernel)
+    direct._watch(rx.expected)
+    flags = L.IN_ESTIMATOR_OK | L.IN_TORQUE_VALID
+    silent, seen = set(), set()
+    t = 0.0
+    for cycle in range(2000):
+        t += 0.002
+        if rng.random() < 0.02:
+            silent ^= {rx.expected[rng.integers(len(rx.expected))]}
+        for name, state in rx.states.items():
+            if name in silent or cycle % round(state.spec.period / 0.002):
+                continue
+            values = dict.fromkeys(state.spec.signals, 0.0)
+            if rng.random() < 0.01:
+                values[state.spec.signals[0]] = 1e4                 # out of range: rejected, counted
+            rx.on_values(name, values, t)
+        health = rx.health(t)
+        rx.inputs()
+        if rng.random() < 0.2:
+            inp[rng.integers(len(inp))] = math.nan
+        valid = snapshot.inputs_valid(ControllerInputs(*inp.tolist()), health)
+        assert bool(kernel.inputs_valid(direct._si, inp, rx._hout)) is valid
+        d = snapshot.step(t, 0.002, health, valid)
+        r = int(kernel.cycle(direct._si, direct._sf, direct.corners._ci, direct.corners._cf, rx._hout, t, 0.002,
+                             0, 0, 0, flags | (L.IN_VALID if valid else 0)))
+        assert r & L.LOW32 == int(d.faults), cycle
+        for a, b in zip(_arrays(snapshot), _arrays(direct)):
+            assert np.array_equal(a, b, equal_nan=True), cycle
+        seen |= {d.state.name, d.mode, valid} | set(safety.fault_names(int(d.faults)))
+    assert {"ACTIVE", "DEGRADED", "SAFE", "FF_PID", "PID", "VIRTUAL_ARB", "INPUT_RANGE", "IMU_STALE", True,
+            False} <= seen, seen
