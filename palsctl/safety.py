@@ -429,7 +429,7 @@ class Supervisor:
             si[L.I_LADDER + L.N_RUNGS * r:L.I_LADDER + L.N_RUNGS * (r + 1)] = ladder + [-1] * (L.N_RUNGS - len(ladder))
         self.corners = corners if corners is not None else CornerMonitor()
         self.corners.rearm_losses, self.corners.rearm_window = latch_trips, latch_window
-        self._watch_names: tuple | None = None           # the report's names that _watch planned for
+        self._watch_names: tuple | None = None           # the report's names that watch planned for
         self._plans: dict = {}                           # names -> the kernel's plan of their report
         self._hv = np.zeros(L.H_FLAGS + L.HM_N * len(WATCHED), np.int64)   # the kernel's copy of the report
         self._iv = np.zeros(L.N_INPUTS)                  # the inputs ``inputs_valid`` checks
@@ -543,12 +543,14 @@ class Supervisor:
         return False
 
     # --- the cycle --------------------------------------------------------------
-    def _watch(self, names: tuple) -> None:
+    def watch(self, names: tuple) -> None:
         """Plan the kernel's reading of a health report of ``names`` (the
         receiver's names, the same tuple every cycle: planned once; a plan kept
         per names for hand-built reports): each watched message's row in it,
         its fault bit, the fault and cause bits of those missing from it, and
-        each input's message row."""
+        each input's message row. ``step`` plans for its Health's names; a
+        caller that runs ``safety_kernel.cycle`` on the receiver's own arrays
+        plans for the receiver's ``expected`` once."""
         plan = self._plans.get(names)
         if plan is None:
             index = {n: i for i, n in enumerate(names)}
@@ -573,7 +575,7 @@ class Supervisor:
         FIELDS' order) of a message valid in ``health`` is finite (the kernel's
         ``inputs_valid``; the fused cycle runs it on the receiver's arrays)."""
         if health.names is not self._watch_names:
-            self._watch(health.names)
+            self.watch(health.names)
         return bool(self._valid_inputs(health._summary, m))
 
     def step(self, t: float, dt: float, health: Health, inputs_valid: bool,
@@ -592,7 +594,7 @@ class Supervisor:
         messages' validity and range errors, the error totals. Returns the last
         cycle's Decision itself when nothing in it changed."""
         if health.names is not self._watch_names:
-            self._watch(health.names)
+            self.watch(health.names)
         flags = self._rejected
         if can_state in _CAN_FLAGS:
             flags |= _CAN_FLAGS[can_state]

@@ -311,7 +311,7 @@ def test_the_kernel_reads_the_receivers_own_arrays(kernel):
     inp = C.bind_inputs(rx, set(C.input_messages) - set(safety.REQUIRED))
     snapshot, direct = (_supervisors(safety, True, "FF_PID", recovery_cycles=3) for _ in range(2))
     snapshot.bind(kernel)
-    direct._watch(rx.expected)
+    direct.watch(rx.expected)
     flags = L.IN_ESTIMATOR_OK | L.IN_TORQUE_VALID
     silent, seen = set(), set()
     t = 0.0
