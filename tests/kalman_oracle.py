@@ -2,9 +2,10 @@
 done by filterpy's ``KalmanFilter`` (the library the estimator was first built
 on), as the daemon ran it before its hot path became plain numpy.
 
-``on_filterpy(kf)`` makes estimator ``kf`` run its cycle on filterpy, over its
-own arrays (``filterpy_cycle`` has the signature of ``kalman_kernel.cycle``,
-its work space unused). The process-noise
+``on_filterpy(kf)`` makes estimator ``kf`` run its predict/update on filterpy,
+over its own arrays: the interpreted kernel's ``update`` (the rest of the
+cycle as the daemon runs it) with ``cycle`` replaced by ``filterpy_cycle``
+(``kalman_kernel.cycle``'s signature, its work space unused). The process-noise
 shaping is restated here from the model's definition (kalman.py's docstring and
 constants), so a change to the kernel's is caught too."""
 
@@ -15,14 +16,15 @@ import math
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from palsctl.estimation import kalman as K
+from palsctl.estimation import kalman_kernel, kalman_layout as K
+from source_first import interpreted
 
 
 def on_filterpy(kf):
-    """Estimator ``kf``, its cycle replaced by ``filterpy_cycle``."""
-    f = kf.f
-    kf._cycle = lambda v, dt: filterpy_cycle(v, dt, f.cornering_stiffness_front, f.cornering_stiffness_rear, f.mass,
-                                             kf.x, kf.P, kf._F, kf._G, kf._u, kf._q, kf.meas_cov, kf.H, kf._z)
+    """Estimator ``kf``, its predict/update replaced by ``filterpy_cycle``."""
+    oracle = interpreted(kalman_kernel)
+    oracle.cycle = filterpy_cycle
+    kf.run_kernel(oracle.update, interpreted=True)
     return kf
 
 

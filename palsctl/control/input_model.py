@@ -19,14 +19,22 @@ actuators roll the body, so feedforward from the measured specific force closes 
 fast loop through the actuators (measured on the plant: the sinusoid roll RMS
 rose to 160-190 % of passive at 10 deg amplitude). Driver inputs lead the
 chassis instead of following it, which is the point of the feedforward.
+
+The arithmetic is ``control.input_kernel``'s (compiled in the wheel; the one
+home of the pedal map, which the Kalman filter calls too);
+``DriverInputModel`` is its thin Python side: ``update_inputs(v, t)`` over the
+cycle's input vector (the step's), ``update(m, t)`` over any object with the
+ControllerInputs fields (tests, offline tools).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-G = 9.81
+import numpy as np
+
+from . import input_kernel
+from .input_layout import NO, NS, PARAMS, VECTOR
 
 
 @dataclass(frozen=True)
@@ -43,6 +51,19 @@ class InputModelFacts:
     rolling_resistance: float      # [-]
     lateral_lag: float             # [s] first-order lag of the lateral estimate
 
+    def array(self) -> np.ndarray:
+        """The facts as the kernels' parameter array (``input_layout.PARAMS`` order, SI)."""
+        return np.array([float(getattr(self, name)) for name in PARAMS])
+
+
+def load_vector(m, v: np.ndarray) -> np.ndarray:
+    """The estimators' fields of ``m`` (any object with the ControllerInputs
+    fields) written into input vector ``v`` (``input_layout.VECTOR``'s indices);
+    returns ``v``. The path of ``update(m, t)``: the step hands the vector itself."""
+    for name, i in VECTOR.items():
+        v[i] = getattr(m, name)
+    return v
+
 
 class DriverInputModel:
     """Stateful (the lag): give each controller its own with ``fresh()``."""
@@ -51,45 +72,36 @@ class DriverInputModel:
 
     def __init__(self, f: InputModelFacts):
         self.f = f
+        self._p = f.array()
+        self._s, self._out = np.zeros(NS), np.zeros(NO)
+        self._own = np.zeros(max(VECTOR.values()) + 1)      # update(m, t)'s vector
+        self._kernel = input_kernel.Bound(self._p, self._s, self._out)
+        self._v = None                                       # the vector bound to the kernel
         self.reset()
 
     def fresh(self) -> "DriverInputModel":
         return DriverInputModel(self.f)
 
     def reset(self) -> None:
-        self._ay = None
-        self._t = None
+        self._kernel.reset()
 
     def lateral(self, steering_wheel_angle: float, speed: float) -> float:
-        f = self.f
-        delta = steering_wheel_angle / f.steering_ratio
-        v = max(abs(speed), 1.0)
-        k1 = f.wheelbase / (v * v) + f.understeer
-        ay = delta / k1 if k1 > 0 else 0.0
-        for _ in range(4):                      # Newton on k1 ay + K3 ay^3 = delta
-            r = k1 * ay + f.understeer_cubic * ay**3 - delta
-            d = k1 + 3.0 * f.understeer_cubic * ay * ay
-            if d <= 0.0:
-                break
-            ay -= r / d
-        return max(-f.ay_max, min(f.ay_max, ay))
+        """The understeer curve's steady-state lateral acceleration [m/s^2] (no lag)."""
+        return input_kernel.lateral(steering_wheel_angle, speed, self._p)
 
     def longitudinal(self, throttle: float, brake: float, speed: float) -> float:
-        f = self.f
-        v = abs(speed)
-        drive = throttle * f.drive_accel_max
-        if v > 1.0:
-            drive = min(drive, throttle * f.drive_power_per_mass / v)
-        resist = f.drag_per_mass * v * v + (f.rolling_resistance * G if v > 0.5 else 0.0)
-        ax = drive - brake * f.brake_accel_max - (resist if v > 0.5 else 0.0)
-        return ax if v > 0.2 or ax > 0.0 else 0.0     # a stopped car does not decelerate
+        """The pedal maps' longitudinal acceleration [m/s^2]."""
+        return input_kernel.longitudinal(throttle, brake, speed, self._p)
+
+    def update_inputs(self, v: np.ndarray, t: float) -> tuple[float, float]:
+        """One cycle at ``t`` [s] over the input vector ``v`` (float64, FIELDS
+        order, SI; bound to the kernel on first use, so hand the same array
+        every cycle): (ax, ay) [m/s^2]."""
+        if v is not self._v:
+            self._kernel.bind(v)
+            self._v = v
+        return self._kernel.update(t)
 
     def update(self, m, t: float) -> tuple[float, float]:
-        target = self.lateral(m.steering_wheel_angle, m.vehicle_speed)
-        if self._ay is None or self.f.lateral_lag <= 0.0:
-            self._ay = target
-        else:
-            dt = min(max(t - self._t, 0.0), 0.1)
-            self._ay += (1.0 - math.exp(-dt / self.f.lateral_lag)) * (target - self._ay)
-        self._t = t
-        return self.longitudinal(m.throttle, m.brake, m.vehicle_speed), self._ay
+        """``update_inputs`` over the fields of ``m`` (any object with the ControllerInputs fields)."""
+        return self.update_inputs(load_vector(m, self._own), t)

@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from .input_kernel import imu_ax, imu_ay
+
 
 class ControllerInputs(NamedTuple):
     accel_x: float            # specific force, body x [m/s^2]
@@ -34,7 +36,6 @@ class ControllerInputs(NamedTuple):
 
 
 FIELDS = ControllerInputs._fields
-G = 9.81
 
 
 def all_finite(m) -> bool:
@@ -47,9 +48,6 @@ def all_finite(m) -> bool:
 
 def kinematic_accelerations(m) -> tuple[float, float]:
     """(ax, ay) [m/s^2] of the body from the IMU's specific force with gravity
-    removed using the AHRS attitude (pitch nose up +, roll right side down +)."""
-    cr, sr = math.cos(m.roll), math.sin(m.roll)
-    cp, sp = math.cos(m.pitch), math.sin(m.pitch)
-    ax = (m.accel_x - G * sp) / cp
-    ay = (m.accel_y - G * sr * cp) / cr
-    return ax, ay
+    removed using the AHRS attitude (pitch nose up +, roll right side down +):
+    ``input_kernel``'s arithmetic, which the Kalman kernel runs over the input vector."""
+    return imu_ax(m.accel_x, m.pitch), imu_ay(m.accel_y, m.roll, m.pitch)

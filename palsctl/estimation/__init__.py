@@ -7,10 +7,15 @@ Sources (``control.accel_source``):
 * ``driver`` -- the calibration's ``DriverInputModel`` alone (steady-state gain
   with a fitted lag: the paper's section II-A taken literally);
 * ``imu`` -- the IMU's specific force with gravity removed, as measured.
+
+Each also has ``update_inputs(v, t)``: the same over the cycle's input vector
+(the rx kernel's, ``control.inputs.FIELDS`` order, SI), the step's entry.
 """
 
 from __future__ import annotations
 
+from ..control.input_kernel import imu_ax, imu_ay
+from ..control.input_layout import V_ACCEL_X, V_ACCEL_Y, V_PITCH, V_ROLL
 from ..control.inputs import kinematic_accelerations
 
 SOURCES = ("kalman", "driver", "imu")
@@ -23,6 +28,11 @@ class ImuAccelerations:
 
     def update(self, m, t: float) -> tuple[float, float]:
         return kinematic_accelerations(m)
+
+    def update_inputs(self, v, t: float) -> tuple[float, float]:
+        """``update`` over the input vector ``v``."""
+        pitch = v.item(V_PITCH)
+        return imu_ax(v.item(V_ACCEL_X), pitch), imu_ay(v.item(V_ACCEL_Y), v.item(V_ROLL), pitch)
 
     def reset(self) -> None:
         pass

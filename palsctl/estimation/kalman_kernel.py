@@ -23,14 +23,14 @@ caller's finiteness check turns into a reset)."""
 
 import math
 
-import numpy as np
-
-# state indices (kalman.py's model)
-VY, R, AF, AR, DY, DR, AYM, RM, AX, DX, AXM, VX, BAX = range(13)
-VX_NOISE_PER_VR = 0.1     # extra vx noise density per m/s^2 of v r (unknown vy r)
-AX_TRANSIENT = 0.1        # [m/s^2] pedal-map step above which ax's process noise grows, tuned
-AY_LINEAR = 2.0           # [m/s^2] scale of the model-error noise's growth with |ay|, tuned
-NAN = float("nan")        # (compiled, ``math`` is C's libm, which has sqrt but no nan)
+from ..control.input_kernel import imu_ax, imu_ay, longitudinal
+from ..control.input_layout import P_STEERING_RATIO, V_ACCEL_X, V_ACCEL_Y, V_BRAKE, V_PITCH, V_ROLL, V_SPEED, \
+    V_STEER, V_THROTTLE, V_YAW_RATE
+from .kalman_layout import (AF, AR, AX, AX_TRANSIENT, AXM, AY_LINEAR, AYM, DR, DT_MAX, DT_MIN, DX, DY, INF,
+                            MIN_SPEED, NAN, O_AX, O_AY, O_D2, P0, P_A, P_CF, P_CR, P_DT, P_B, P_IMU_LAG, P_MASS,
+                            P_NIS_LIMIT, P_NIS_WINDOW, P_RELAXATION, P_SETTLE_TIME, P_YAW_INERTIA, R, RM,
+                            S_HEALTHY, S_KEY_DT, S_KEY_V, S_KEYED, S_NIS, S_SETTLED_AT, S_STARTED, S_T_LAST,
+                            SPEED_NOISE_PER_AX2, SPEED_STD, SPEED_STEP, TAU_X, VX, VX_NOISE_PER_VR, VY)
 
 
 def spd_inverse(S, M, SI):
@@ -215,36 +215,181 @@ def discretise(dt, A, B, F, G, T1, T2):
             G[i, j] = s * dt
 
 
+def continuous(v, p, A, B):
+    """The single-track model's A [13x13] and B [13x2] (inputs: road-wheel
+    angle [rad], pedal-map ax [m/s^2]) at speed ``v`` >= MIN_SPEED [m/s], with
+    the car's facts ``p`` (P_*), written into ``A`` and ``B`` (kalman.py's
+    model equations; the rest zero)."""
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            A[i, j] = 0.0
+        for j in range(B.shape[1]):
+            B[i, j] = 0.0
+    m, iz, a, b = p[P_MASS], p[P_YAW_INERTIA], p[P_A], p[P_B]
+    cf, cr, tau, k = p[P_CF], p[P_CR], p[P_IMU_LAG], v / p[P_RELAXATION]
+    A[VY, R] = -v
+    A[VY, AF] = cf / m
+    A[VY, AR] = cr / m
+    A[VY, DY] = 1.0
+    A[R, AF] = a * cf / iz
+    A[R, AR] = -b * cr / iz
+    A[R, DR] = 1.0
+    A[AF, VY] = -k / v
+    A[AF, R] = -k * a / v
+    A[AF, AF] = -k
+    B[AF, 0] = k
+    A[AR, VY] = -k / v
+    A[AR, R] = k * b / v
+    A[AR, AR] = -k
+    A[AYM, AF] = cf / m / tau
+    A[AYM, AR] = cr / m / tau
+    A[AYM, DY] = 1.0 / tau
+    A[AYM, AYM] = -1.0 / tau
+    A[RM, R] = 1.0 / tau
+    A[RM, RM] = -1.0 / tau
+    A[AX, AX] = -1.0 / TAU_X
+    A[AX, DX] = 1.0 / TAU_X
+    B[AX, 1] = 1.0 / TAU_X
+    A[AXM, AX] = 1.0 / tau
+    A[AXM, AXM] = -1.0 / tau
+    A[VX, AX] = 1.0
+
+
+def round5(dt):
+    """``dt`` [s] rounded to 1e-5 s, half to even: Python's ``round(dt, 5)``
+    wherever dt * 1e5 does not round across a half (its rounding error is
+    below 1e-12 of a step for dt < 0.05 s) -- the key of the discretised
+    model, so that a jittering period does not re-make it."""
+    y = dt * 100000.0
+    r = math.floor(y)
+    d = y - r
+    if d > 0.5 or (d == 0.5 and r - 2.0 * math.floor(0.5 * r) == 1.0):
+        r += 1.0
+    return r / 100000.0
+
+
+def reset(x, P, s):
+    """The filter as at its start: state ``x`` zero, covariance ``P``
+    diagonal P0, the scalar state ``s`` (S_*) awaiting its first update
+    (healthy, NIS zero, no settling time); the discretised model's key stays."""
+    n = x.shape[0]
+    for i in range(n):
+        x[i] = 0.0
+        for j in range(n):
+            P[i, j] = 0.0
+        P[i, i] = P0
+    s[S_STARTED] = 0.0
+    s[S_NIS] = 0.0
+    s[S_HEALTHY] = 1.0
+    s[S_SETTLED_AT] = -INF
+
+
+def update(t, vec, p, pi, s, x, P, A, B, F, G, u, q_density, meas_cov, H, z, xp, Pp, FP, T, PHT, S, M, SI, K, y,
+           out):
+    """One cycle of the estimator at time ``t`` [s] over the cycle's input
+    vector ``vec`` (control.input_layout's V_*, SI): the time step (the
+    nominal P_DT at a (re)start, else since the last update, clamped to
+    [DT_MIN, DT_MAX]), the start at the measured speed and ax, the discretised
+    model re-made when the speed (at least MIN_SPEED) moved more than
+    SPEED_STEP or the rounded period changed, the inputs (road-wheel angle,
+    the driver-input model's pedal map with its parameters ``pi``), the
+    measurements (gyro, the IMU's gravity-free ay and ax, wheel speed), the
+    wheel speed's noise growing with ax^2, one ``cycle``, the estimate, and
+    health: the NIS smoothed over P_NIS_WINDOW under P_NIS_LIMIT and past any
+    settling time. A non-finite estimate or NIS resets the filter (``reset``),
+    unhealthy for P_SETTLE_TIME. Writes (ax, ay) [m/s^2] (NaN after a reset)
+    and the cycle's NIS into ``out`` (O_*), the scalar state into ``s``
+    (S_*); returns the health. ``p``: the filter's parameters (P_*); the
+    arrays as in ``cycle``, ``discretise`` (``FP``, ``T`` its work space) and
+    ``continuous``."""
+    first = s[S_STARTED] == 0.0
+    if first:
+        dt = p[P_DT]
+    else:
+        dt = t - s[S_T_LAST]
+        if DT_MIN > dt:                     # min(max(dt, DT_MIN), DT_MAX)
+            dt = DT_MIN
+        if DT_MAX < dt:
+            dt = DT_MAX
+    s[S_STARTED] = 1.0
+    s[S_T_LAST] = t
+    v = vec[V_SPEED]
+    ax_imu = imu_ax(vec[V_ACCEL_X], vec[V_PITCH])
+    ay_imu = imu_ay(vec[V_ACCEL_Y], vec[V_ROLL], vec[V_PITCH])
+    if first:                               # start at the measured speed and longitudinal acceleration
+        x[VX] = v
+        x[AX] = ax_imu
+        x[AXM] = ax_imu
+    vm = v                                  # max(v, MIN_SPEED)
+    if MIN_SPEED > vm:
+        vm = MIN_SPEED
+    dtk = round5(dt)
+    if s[S_KEYED] == 0.0 or dtk != s[S_KEY_DT] or abs(vm - s[S_KEY_V]) > SPEED_STEP:
+        continuous(vm, p, A, B)
+        discretise(dtk, A, B, F, G, FP, T)
+        s[S_KEYED] = 1.0
+        s[S_KEY_V] = vm
+        s[S_KEY_DT] = dtk
+    u[0] = vec[V_STEER] / pi[P_STEERING_RATIO]
+    u[1] = longitudinal(vec[V_THROTTLE], vec[V_BRAKE], v, pi)
+    z[0] = vec[V_YAW_RATE]
+    z[1] = ay_imu
+    z[2] = ax_imu
+    z[3] = v
+    e = SPEED_STD + SPEED_NOISE_PER_AX2 * ax_imu * ax_imu
+    meas_cov[3, 3] = e * e
+    cf, cr, mass = p[P_CF], p[P_CR], p[P_MASS]
+    d2 = cycle(v, dt, cf, cr, mass, x, P, F, G, u, q_density, meas_cov, H, z, xp, Pp, FP, PHT, S, M, SI, K, y)
+    out[O_D2] = d2
+    ax = x[AX]
+    ay = (cf * x[AF] + cr * x[AR]) / mass + x[DY]
+    if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(d2)):
+        reset(x, P, s)
+        s[S_SETTLED_AT] = t + p[P_SETTLE_TIME]
+        s[S_HEALTHY] = 0.0
+        out[O_AX] = NAN
+        out[O_AY] = NAN
+        return False
+    w = 1.0                                 # min(1.0, dt / window)
+    r = dt / p[P_NIS_WINDOW]
+    if r < w:
+        w = r
+    s[S_NIS] += w * (d2 - s[S_NIS])
+    healthy = s[S_NIS] < p[P_NIS_LIMIT] and t >= s[S_SETTLED_AT]
+    s[S_HEALTHY] = 1.0 if healthy else 0.0
+    out[O_AX] = ax
+    out[O_AY] = ay
+    return healthy
+
+
 class Bound:
-    """One filter's arrays, bound to the kernels once: ``cycle`` and
-    ``discretise`` take only scalars, because handing a compiled kernel a numpy
-    array costs a buffer acquisition (~0.6 us each on this machine, 19 of them
-    a cycle) and a bound array costs nothing. The arrays are the caller's and
-    written in place (keep them; never rebind them): state ``x``, ``P``, model
-    ``A``, ``B`` (continuous) and ``F``, ``G`` (discretised), ``u``,
-    ``q_density``, ``meas_cov``, ``H``, ``z`` as in ``cycle``; the work space
-    is allocated here."""
+    """One filter's arrays, bound to ``update`` once: a compiled kernel handed
+    a numpy array pays a buffer acquisition (~0.6 us each on this machine, 26
+    of them a cycle), a bound array nothing. The arrays are the caller's, in
+    ``update``'s order after the input vector, written in place (keep them;
+    never rebind them); the input vector is bound with ``bind``."""
 
-    def __init__(self, x, P, A, B, F, G, u, q_density, meas_cov, H, z, cf, cr, mass):
-        n, nz = x.shape[0], z.shape[0]
-        self.x, self.P, self.A, self.B, self.F, self.G = x, P, A, B, F, G
+    def __init__(self, p, pi, s, x, P, A, B, F, G, u, q_density, meas_cov, H, z, xp, Pp, FP, T, PHT, S, M, SI,
+                 K, y, out):
+        self.p, self.pi, self.s, self.x, self.P, self.A, self.B, self.F, self.G = p, pi, s, x, P, A, B, F, G
         self.u, self.q_density, self.meas_cov, self.H, self.z = u, q_density, meas_cov, H, z
-        self.cf, self.cr, self.mass = cf, cr, mass
-        self.xp, self.Pp, self.FP, self.T = np.zeros(n), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
-        self.PHT, self.K, self.y = np.zeros((n, nz)), np.zeros((n, nz)), np.zeros(nz)
-        self.S, self.M, self.SI = np.zeros((nz, nz)), np.zeros((nz, nz)), np.zeros((nz, nz))
+        self.xp, self.Pp, self.FP, self.T, self.PHT, self.S, self.M, self.SI, self.K, self.y = \
+            xp, Pp, FP, T, PHT, S, M, SI, K, y
+        self.out = out
+        self.vec = out
 
-    def arrays(self):
-        """``cycle``'s array arguments in order (to call another compilation of it)."""
-        return (self.x, self.P, self.F, self.G, self.u, self.q_density, self.meas_cov, self.H, self.z,
-                self.xp, self.Pp, self.FP, self.PHT, self.S, self.M, self.SI, self.K, self.y)
+    def bind(self, vec):
+        """Read the input vector ``vec`` (float64, FIELDS order, SI) from now on."""
+        self.vec = vec
 
-    def cycle(self, v, dt):
-        """``cycle`` at speed ``v`` [m/s] and period ``dt`` [s]; the normalised innovation squared."""
-        return cycle(v, dt, self.cf, self.cr, self.mass, self.x, self.P, self.F, self.G, self.u, self.q_density,
-                     self.meas_cov, self.H, self.z, self.xp, self.Pp, self.FP, self.PHT, self.S, self.M, self.SI,
-                     self.K, self.y)
+    def update(self, t):
+        """``update`` at ``t`` [s] over the bound vector: (ax, ay) [m/s^2] and
+        the health, Python floats and a bool."""
+        healthy = update(t, self.vec, self.p, self.pi, self.s, self.x, self.P, self.A, self.B, self.F, self.G,
+                         self.u, self.q_density, self.meas_cov, self.H, self.z, self.xp, self.Pp, self.FP, self.T,
+                         self.PHT, self.S, self.M, self.SI, self.K, self.y, self.out)
+        return (float(self.out[O_AX]), float(self.out[O_AY]), bool(healthy))
 
-    def discretise(self, dt):
-        """``F``, ``G`` from ``A``, ``B`` at period ``dt`` [s] (``FP`` and ``T`` as work space)."""
-        discretise(dt, self.A, self.B, self.F, self.G, self.FP, self.T)
+    def reset(self):
+        """``reset`` of the bound state."""
+        reset(self.x, self.P, self.s)
