@@ -48,7 +48,7 @@ def compiled_kernels():
         # from the same file would share numba's disk cache under another name)
         if kalman_kernel.__spec__.origin.endswith(".py"):
             from palsctl.compiled import compiled
-            out.append(("numba", compiled(kalman_kernel.cycle, (kalman_kernel.spd_inverse,)),
+            out.append(("numba", compiled(kalman_kernel.cycle, (kalman_kernel.spd_inverse, kalman_kernel.nonzeros)),
                         compiled(kalman_kernel.discretise)))
     return out
 
@@ -74,7 +74,8 @@ def _run(cycle, discretise, A, B, x, P, u, z, v, dt, cycles):
     n, nz = N, 4
     F, G = np.zeros((n, n)), np.zeros((n, 2))
     work = (np.zeros(n), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, nz)), np.zeros((nz, nz)),
-            np.zeros((nz, nz)), np.zeros((nz, nz)), np.zeros((n, nz)), np.zeros(nz))
+            np.zeros((nz, nz)), np.zeros((nz, nz)), np.zeros((n, nz)), np.zeros(nz), np.zeros((n, n + 1), np.int64),
+            np.zeros((nz, n + 1), np.int64))
     discretise(dt, A, B, F, G, np.zeros((n, n)), np.zeros((n, n)))
     x, P = x.copy(), P.copy()
     f = KF.f

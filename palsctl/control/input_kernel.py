@@ -24,8 +24,8 @@ import numpy as np
 
 from .input_layout import (G, O_AX, O_AY, P_AY_MAX, P_BRAKE_ACCEL_MAX, P_DRAG, P_DRIVE_ACCEL_MAX,
                            P_DRIVE_POWER, P_LATERAL_LAG, P_ROLLING, P_STEERING_RATIO, P_UNDERSTEER,
-                           P_UNDERSTEER_CUBIC, P_WHEELBASE, S_AY, S_STARTED, S_T, V_BRAKE, V_SPEED, V_STEER,
-                           V_THROTTLE)
+                           P_UNDERSTEER_CUBIC, P_WHEELBASE, S_AY, S_STARTED, S_T, V_ACCEL_X, V_ACCEL_Y, V_BRAKE,
+                           V_PITCH, V_ROLL, V_SPEED, V_STEER, V_THROTTLE, V_YAW_RATE)
 
 
 def lateral(steering_wheel_angle, speed, p):
@@ -85,6 +85,21 @@ def imu_ay(accel_y, roll, pitch):
     return (accel_y - G * math.sin(roll) * math.cos(pitch)) / math.cos(roll)
 
 
+def load(m, v):
+    """The estimators' fields of ``m`` (any object with the ControllerInputs
+    fields, SI) into input vector ``v`` at their V_* indices: the path of the
+    estimators' ``update(m, t)`` (the step hands the vector itself)."""
+    v[V_ACCEL_X] = m.accel_x
+    v[V_ACCEL_Y] = m.accel_y
+    v[V_YAW_RATE] = m.yaw_rate
+    v[V_ROLL] = m.roll
+    v[V_PITCH] = m.pitch
+    v[V_STEER] = m.steering_wheel_angle
+    v[V_THROTTLE] = m.throttle
+    v[V_BRAKE] = m.brake
+    v[V_SPEED] = m.vehicle_speed
+
+
 def update(t, v, p, s, out):
     """One cycle of the driver-input model at time ``t`` [s] over the input
     vector ``v``: the lateral estimate lagged by ``lateral_lag`` towards the
@@ -129,6 +144,10 @@ class Bound:
     def bind(self, v):
         """Read the input vector ``v`` (float64, FIELDS order, SI) from now on."""
         self.v = v
+
+    def load(self, m):
+        """``load`` of ``m``'s fields into the bound vector."""
+        load(m, self.v)
 
     def update(self, t):
         """``update`` over the bound vector at ``t`` [s]: (ax, ay) [m/s^2], Python floats."""

@@ -56,15 +56,6 @@ class InputModelFacts:
         return np.array([float(getattr(self, name)) for name in PARAMS])
 
 
-def load_vector(m, v: np.ndarray) -> np.ndarray:
-    """The estimators' fields of ``m`` (any object with the ControllerInputs
-    fields) written into input vector ``v`` (``input_layout.VECTOR``'s indices);
-    returns ``v``. The path of ``update(m, t)``: the step hands the vector itself."""
-    for name, i in VECTOR.items():
-        v[i] = getattr(m, name)
-    return v
-
-
 class DriverInputModel:
     """Stateful (the lag): give each controller its own with ``fresh()``."""
 
@@ -104,4 +95,9 @@ class DriverInputModel:
 
     def update(self, m, t: float) -> tuple[float, float]:
         """``update_inputs`` over the fields of ``m`` (any object with the ControllerInputs fields)."""
-        return self.update_inputs(load_vector(m, self._own), t)
+        own = self._own
+        if self._v is not own:
+            self._kernel.bind(own)
+            self._v = own
+        self._kernel.load(m)
+        return self._kernel.update(t)

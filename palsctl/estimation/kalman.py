@@ -71,7 +71,7 @@ import numpy as np
 
 from ..compiled import compiled as compile_kernel
 from ..control import input_kernel
-from ..control.input_model import DriverInputModel, load_vector
+from ..control.input_model import DriverInputModel
 from ..control.input_layout import VECTOR
 from . import kalman_kernel
 from .facts import EstimatorFacts
@@ -84,7 +84,7 @@ Q_DENSITY = {VY: 0.05, R: 0.02, AF: 0.002, AR: 0.002, DY: 0.3, DR: 0.15,
              AX: 0.3, DX: 0.2, VX: 0.01, BAX: 0.002}
 # the kernels ``update`` calls, callees first (numba compiles them with it)
 HELPERS = (input_kernel.imu_ax, input_kernel.imu_ay, input_kernel.longitudinal, kalman_kernel.spd_inverse,
-           kalman_kernel.cycle, kalman_kernel.discretise, kalman_kernel.continuous, kalman_kernel.round5,
+           kalman_kernel.nonzeros, kalman_kernel.cycle, kalman_kernel.discretise, kalman_kernel.continuous, kalman_kernel.round5,
            kalman_kernel.reset)
 
 
@@ -126,7 +126,8 @@ class AccelerationKF:
         self._A, self._B, self._F, self._G = np.zeros((N, N)), np.zeros((N, NU)), np.zeros((N, N)), np.zeros((N, NU))
         self._u, self._z = np.zeros(NU), np.zeros(NZ)
         work = (np.zeros(N), np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, NZ)),
-                np.zeros((NZ, NZ)), np.zeros((NZ, NZ)), np.zeros((NZ, NZ)), np.zeros((N, NZ)), np.zeros(NZ))
+                np.zeros((NZ, NZ)), np.zeros((NZ, NZ)), np.zeros((NZ, NZ)), np.zeros((N, NZ)), np.zeros(NZ),
+                np.zeros((N, N + 1), np.int64), np.zeros((NZ, N + 1), np.int64))
         self._p, self._q = p, q
         self._arrays = (p, inputs.f.array(), self._s, self.x, self.P, self._A, self._B, self._F, self._G,
                         self._u, q, self.meas_cov, H, self._z, *work, self._out)
@@ -185,7 +186,12 @@ class AccelerationKF:
 
     def update(self, m, t: float) -> tuple[float, float]:
         """``update_inputs`` over the fields of ``m`` (any object with the ControllerInputs fields)."""
-        return self.update_inputs(load_vector(m, self._own), t)
+        own = self._own
+        if self._v is not own:
+            self._kernel.bind(own)
+            self._v = own
+        self._kernel.load(m)
+        return self.update_inputs(own, t)
 
 
 def from_calibration(cal, dt: float | None = None, compiled: bool = False) -> AccelerationKF:

@@ -23,7 +23,7 @@ caller's finiteness check turns into a reset)."""
 
 import math
 
-from ..control.input_kernel import imu_ax, imu_ay, longitudinal
+from ..control.input_kernel import imu_ax, imu_ay, load, longitudinal
 from ..control.input_layout import P_STEERING_RATIO, V_ACCEL_X, V_ACCEL_Y, V_BRAKE, V_PITCH, V_ROLL, V_SPEED, \
     V_STEER, V_THROTTLE, V_YAW_RATE
 from .kalman_layout import (AF, AR, AX, AX_TRANSIENT, AXM, AY_LINEAR, AYM, DR, DT_MAX, DT_MIN, DX, DY, INF,
@@ -70,7 +70,22 @@ def spd_inverse(S, M, SI):
     return True
 
 
-def cycle(v, dt, cf, cr, mass, x, P, F, G, u, q_density, meas_cov, H, z, xp, Pp, FP, PHT, S, M, SI, K, y):
+def nonzeros(A, NZ):
+    """The columns of ``A``'s entries that are not zero (NaN counts: it is
+    not zero), row by row in column order, into ``NZ`` [rows x (cols + 1)]:
+    NZ[i, 0] of them in NZ[i, 1:]. A product that skips zeros then visits
+    exactly the entries, in exactly the order, that a test of each entry
+    would."""
+    for i in range(A.shape[0]):
+        c = 0
+        for k in range(A.shape[1]):
+            if A[i, k] != 0.0:
+                c += 1
+                NZ[i, c] = k
+        NZ[i, 0] = c
+
+
+def cycle(v, dt, cf, cr, mass, x, P, F, G, u, q_density, meas_cov, H, z, xp, Pp, FP, PHT, S, M, SI, K, y, NF, NH):
     """One predict/update of state ``x`` [13] and covariance ``P`` [13x13], in
     place, at speed ``v`` [m/s] and period ``dt`` [s], with front and rear
     cornering stiffness ``cf``, ``cr`` [N/rad] and ``mass`` [kg], the
@@ -79,8 +94,9 @@ def cycle(v, dt, cf, cr, mass, x, P, F, G, u, q_density, meas_cov, H, z, xp, Pp,
     (Q per second, diagonal), measurement covariance ``meas_cov`` [4x4],
     measurement matrix ``H`` [4x13] and measurements ``z`` [4]. ``xp`` [13],
     ``Pp``, ``FP`` [13x13], ``PHT``, ``K`` [13x4], ``S``, ``M``, ``SI`` [4x4],
-    ``y`` [4]: work space. Returns the normalised innovation squared (NaN, and
-    a NaN state, if the innovation covariance is not positive definite)."""
+    ``y`` [4], ``NF`` [13x14], ``NH`` [4x14] (int64: F's and H's non-zeros,
+    ``nonzeros``): work space. Returns the normalised innovation squared (NaN,
+    and a NaN state, if the innovation covariance is not positive definite)."""
     n = x.shape[0]
     nu = u.shape[0]
     nz = z.shape[0]
@@ -94,22 +110,23 @@ def cycle(v, dt, cf, cr, mass, x, P, F, G, u, q_density, meas_cov, H, z, xp, Pp,
         xp[i] = s
     xp[VX] += vyr * dt
     # Pp = F P F^T. F and H are sparse (the 13-state model: 49 of F's 169
-    # entries, 5 of H's 52): products with them skip their zeros
+    # entries, 5 of H's 52): products with them run over their non-zeros only
+    nonzeros(F, NF)
+    nonzeros(H, NH)
     for i in range(n):                      # FP = F P, row by row
         for j in range(n):
             FP[i, j] = 0.0
-        for k in range(n):
+        for c in range(1, NF[i, 0] + 1):
+            k = NF[i, c]
             f = F[i, k]
-            if f != 0.0:
-                for j in range(n):
-                    FP[i, j] += f * P[k, j]
+            for j in range(n):
+                FP[i, j] += f * P[k, j]
     for i in range(n):                      # Pp = FP F^T
         for j in range(n):
             s = 0.0
-            for k in range(n):
-                f = F[j, k]
-                if f != 0.0:
-                    s += FP[i, k] * f
+            for c in range(1, NF[j, 0] + 1):
+                k = NF[j, c]
+                s += FP[i, k] * F[j, k]
             Pp[i, j] = s
     # process noise for this step: the model's known weak spots grow with the state
     for i in range(n):
@@ -134,18 +151,16 @@ def cycle(v, dt, cf, cr, mass, x, P, F, G, u, q_density, meas_cov, H, z, xp, Pp,
     for i in range(n):                      # PHT = Pp H^T
         for j in range(nz):
             s = 0.0
-            for k in range(n):
-                f = H[j, k]
-                if f != 0.0:
-                    s += Pp[i, k] * f
+            for c in range(1, NH[j, 0] + 1):
+                k = NH[j, c]
+                s += Pp[i, k] * H[j, k]
             PHT[i, j] = s
     for i in range(nz):                     # S = H PHT + R
         for j in range(nz):
             s = meas_cov[i, j]
-            for k in range(n):
-                f = H[i, k]
-                if f != 0.0:
-                    s += f * PHT[k, j]
+            for c in range(1, NH[i, 0] + 1):
+                k = NH[i, c]
+                s += H[i, k] * PHT[k, j]
             S[i, j] = s
     if not spd_inverse(S, M, SI):
         for i in range(n):
@@ -285,7 +300,7 @@ def reset(x, P, s):
 
 
 def update(t, vec, p, pi, s, x, P, A, B, F, G, u, q_density, meas_cov, H, z, xp, Pp, FP, T, PHT, S, M, SI, K, y,
-           out):
+           NF, NH, out):
     """One cycle of the estimator at time ``t`` [s] over the cycle's input
     vector ``vec`` (control.input_layout's V_*, SI): the time step (the
     nominal P_DT at a (re)start, else since the last update, clamped to
@@ -339,7 +354,8 @@ def update(t, vec, p, pi, s, x, P, A, B, F, G, u, q_density, meas_cov, H, z, xp,
     e = SPEED_STD + SPEED_NOISE_PER_AX2 * ax_imu * ax_imu
     meas_cov[3, 3] = e * e
     cf, cr, mass = p[P_CF], p[P_CR], p[P_MASS]
-    d2 = cycle(v, dt, cf, cr, mass, x, P, F, G, u, q_density, meas_cov, H, z, xp, Pp, FP, PHT, S, M, SI, K, y)
+    d2 = cycle(v, dt, cf, cr, mass, x, P, F, G, u, q_density, meas_cov, H, z, xp, Pp, FP, PHT, S, M, SI, K, y, NF,
+               NH)
     out[O_D2] = d2
     ax = x[AX]
     ay = (cf * x[AF] + cr * x[AR]) / mass + x[DY]
@@ -370,24 +386,29 @@ class Bound:
     never rebind them); the input vector is bound with ``bind``."""
 
     def __init__(self, p, pi, s, x, P, A, B, F, G, u, q_density, meas_cov, H, z, xp, Pp, FP, T, PHT, S, M, SI,
-                 K, y, out):
+                 K, y, NF, NH, out):
         self.p, self.pi, self.s, self.x, self.P, self.A, self.B, self.F, self.G = p, pi, s, x, P, A, B, F, G
         self.u, self.q_density, self.meas_cov, self.H, self.z = u, q_density, meas_cov, H, z
         self.xp, self.Pp, self.FP, self.T, self.PHT, self.S, self.M, self.SI, self.K, self.y = \
             xp, Pp, FP, T, PHT, S, M, SI, K, y
-        self.out = out
+        self.NF, self.NH, self.out = NF, NH, out
         self.vec = out
 
     def bind(self, vec):
         """Read the input vector ``vec`` (float64, FIELDS order, SI) from now on."""
         self.vec = vec
 
+    def load(self, m):
+        """``m``'s fields (any object with the ControllerInputs fields) into
+        the bound vector (control.input_kernel's ``load``)."""
+        load(m, self.vec)
+
     def update(self, t):
         """``update`` at ``t`` [s] over the bound vector: (ax, ay) [m/s^2] and
         the health, Python floats and a bool."""
         healthy = update(t, self.vec, self.p, self.pi, self.s, self.x, self.P, self.A, self.B, self.F, self.G,
                          self.u, self.q_density, self.meas_cov, self.H, self.z, self.xp, self.Pp, self.FP, self.T,
-                         self.PHT, self.S, self.M, self.SI, self.K, self.y, self.out)
+                         self.PHT, self.S, self.M, self.SI, self.K, self.y, self.NF, self.NH, self.out)
         return (float(self.out[O_AX]), float(self.out[O_AY]), bool(healthy))
 
     def reset(self):
