@@ -5,14 +5,17 @@ run; prints medians and the decision's inputs, asserts nothing.
   .venv/bin/python benchmarks/ecu_compile.py [--daemon-venv PREFIX ...] [--baseline REV] [--build-venv VENV]
 
 1. cost per cycle of the Kalman estimator (``AccelerationKF.update``, what the
-   daemon pays each cycle, and the bare kernel), blocks interleaved across the
+   daemon pays each cycle), blocks interleaved across the
    candidates, medians: the numpy form of ``--baseline`` (the estimator before
    the loop kernel) interpreted (the daemon-only install until then) and under
    numba; the loop kernel (palsctl/estimation/kalman_kernel.py) interpreted,
    under numba and compiled by Cython (the wheel's extension: installed, or
    ``setup.py build_ext --inplace`` in a checkout); with ``--build-venv`` (a
-   venv with Cython and mypy): the numpy form compiled by Cython as it is, and
-   the loop kernel compiled by mypyc;
+   venv with Cython): the numpy form compiled by Cython as it is (the
+   loop kernel under mypyc is no longer built: since its cycle runs over the
+   input vector it imports its package's layouts and the driver-input kernel,
+   so one file alone does not compile; the README keeps the figure measured
+   before);
 2. install size: each ``--daemon-venv`` (``make install-daemon``) on disk, the
    extension's size, and what numba + llvmlite would add (their RECORD sizes);
 3. start-up to READY=1: ``PREFIX/bin/palsctl run`` with a NOTIFY_SOCKET,
@@ -53,7 +56,9 @@ sys.path.insert(0, str(REPO / "tests"))
 from helpers import measurements  # noqa: E402
 from palsctl.config import default_period  # noqa: E402
 from palsctl.control.feedforward import default_calibration_path, load_calibration  # noqa: E402
+from palsctl.control import input_kernel  # noqa: E402
 from palsctl.estimation import kalman, kalman_kernel  # noqa: E402
+from source_first import interpreted  # noqa: E402
 
 CAL = load_calibration(default_calibration_path(), "pals-suv")
 KERNEL_PY = REPO / "palsctl" / "estimation" / "kalman_kernel.py"
@@ -85,7 +90,7 @@ def numpy_form(rev: str, tmp: Path) -> Path | None:
 
 
 def build(venv: Path, tmp: Path, numpy_py: Path | None) -> dict[str, Path]:
-    """Extensions built with ``venv``'s Cython and mypyc in ``tmp``: {candidate: .so}."""
+    """Extensions built with ``venv``'s Cython in ``tmp``: {candidate: .so}."""
     out = {}
     if numpy_py is not None and (venv / "bin" / "cythonize").exists():
         d = tmp / "cython-numpy"
@@ -94,41 +99,32 @@ def build(venv: Path, tmp: Path, numpy_py: Path | None) -> dict[str, Path]:
         subprocess.run([str(venv / "bin" / "cythonize"), "-i", "-3", "kalman_numpy.py"], cwd=d,
                        capture_output=True, check=True)
         out["numpy form, Cython as it is"] = next(d.glob("kalman_numpy*.so"))
-    if (venv / "bin" / "mypyc").exists():
-        d = tmp / "mypyc"
-        d.mkdir()
-        shutil.copy(KERNEL_PY, d)
-        subprocess.run([str(venv / "bin" / "mypyc"), "--ignore-missing-imports", "kalman_kernel.py"], cwd=d,
-                       capture_output=True, check=True)
-        out["loops, mypyc"] = next(d.glob("kalman_kernel*.so"))
     return out
 
 
 def on_kernel(module):
-    """An estimator whose kernels are ``module``'s (the loop kernel, however compiled)."""
+    """An estimator whose cycle is ``module``'s ``update`` (the loop kernel's source, interpreted)."""
     kf = kalman.from_calibration(CAL)
-    f = kf.f
-    b = module.Bound(kf.x, kf.P, kf._A, kf._B, kf._F, kf._G, kf._u, kf._q, kf.meas_cov, kf.H, kf._z,
-                     f.cornering_stiffness_front, f.cornering_stiffness_rear, f.mass)
-    kf._kernel, kf._cycle, kf._discretise = b, b.cycle, b.discretise
+    kf.run_kernel(module.update, interpreted=True)
     return kf
 
 
-def with_numba(module):
-    """An estimator running ``module``'s loop kernel (interpreted source) through numba."""
-    saved = kalman.kalman_kernel
-    kalman.kalman_kernel = module
-    try:
-        return kalman.from_calibration(CAL, compiled=True)
-    finally:
-        kalman.kalman_kernel = saved
+def with_numba(source, inputs):
+    """An estimator running the loop kernel's source ``source`` (its helpers
+    from it and from the driver-input kernel's source ``inputs``) through numba."""
+    from palsctl.compiled import compiled
+    helpers = tuple(getattr(inputs if h.__module__ == input_kernel.__name__ else source, h.__name__)
+                    for h in kalman.HELPERS)
+    kf = kalman.from_calibration(CAL)
+    kf.run_kernel(compiled(source.update, helpers), interpreted=False)
+    return kf
 
 
 def candidates(args, tmp: Path) -> dict:
     """{name: (estimator, loop kernel?)}; names of those not measurable here map to a reason."""
     out: dict = {}
     numpy_py = numpy_form(args.baseline, tmp)
-    source = load("kalman_kernel_source", KERNEL_PY)
+    source, inputs = interpreted(kalman_kernel), interpreted(input_kernel)
     built = build(args.build_venv, tmp, numpy_py) if args.build_venv else {}
     if numpy_py is not None:
         old = load("kalman_numpy", numpy_py)
@@ -144,13 +140,11 @@ def candidates(args, tmp: Path) -> dict:
         out["numpy form, Cython as it is"] = (load("kalman_numpy", built["numpy form, Cython as it is"])
                                               .from_calibration(CAL), False)
     out["loops, interpreted"] = (on_kernel(source), True)
-    if "loops, mypyc" in built:
-        out["loops, mypyc"] = (on_kernel(load("kalman_kernel", built["loops, mypyc"])), True)
-    elif not args.build_venv:
-        out["numpy form Cython as is / loops mypyc"] = "pass --build-venv (a venv with Cython and mypy)"
+    if not args.build_venv:
+        out["numpy form Cython as is"] = "pass --build-venv (a venv with Cython)"
     try:
         import numba  # noqa: F401, F811
-        out["loops, numba"] = (with_numba(source), True)
+        out["loops, numba"] = (with_numba(source, inputs), True)
     except ImportError:
         out["loops, numba"] = "numba not installed"
     if kalman_kernel.__spec__.origin.endswith(".py"):
@@ -168,7 +162,6 @@ def cycle_cost(cands: dict, blocks: int, n: int) -> None:
             t += DT
             kf.update(TURN, t)
     upd: dict = {k: [] for k in live}
-    bare: dict = {k: [] for k in live if live[k][1]}
     for b in range(blocks):
         for name, (kf, loops) in live.items():
             m = max(n // 50, 20) if name.endswith("interpreted") and loops else n
@@ -176,23 +169,17 @@ def cycle_cost(cands: dict, blocks: int, n: int) -> None:
             for i in range(m):
                 kf.update(TURN, t + (b * n + i) * DT)
             upd[name].append((time.perf_counter_ns() - t0) / m / 1e3)
-            if loops:
-                t0 = time.perf_counter_ns()
-                for _ in range(m):
-                    kf._cycle(27.0, DT)
-                bare[name].append((time.perf_counter_ns() - t0) / m / 1e3)
     ref = "numpy form, interpreted (the daemon until now)"
     print(f"1. Kalman estimator per cycle, {blocks} interleaved blocks, medians [us] (load average "
           f"{os.getloadavg()[0]:.1f}; yardstick below)")
-    print(f"   {'candidate':<48}{'update()':>10}{'kernel':>10}{'vs today':>10}")
+    print(f"   {'candidate':<48}{'update()':>10}{'vs today':>10}")
     for name, v in cands.items():
         if not isinstance(v, tuple):
             print(f"   {name:<48}  not measured: {v}")
             continue
         u = float(np.median(upd[name]))
-        k = f"{np.median(bare[name]):10.1f}" if name in bare else f"{'-':>10}"
         ratio = f"{np.median(upd[ref]) / u:9.1f}x" if ref in upd else ""
-        print(f"   {name:<48}{u:10.1f}{k}{ratio}")
+        print(f"   {name:<48}{u:10.1f}{ratio}")
     yard = subprocess.run([sys.executable, "-m", "timeit", "sum(range(1000))"], capture_output=True, text=True)
     print(f"   yardstick python -m timeit 'sum(range(1000))': {yard.stdout.strip()}")
 
@@ -268,23 +255,19 @@ def time_to_ready(prefix: Path, port: int, tmp: Path) -> float:
 
 
 NUMBA_PROBE = """
-import importlib.machinery, importlib.util, json, sys, time
+import json, sys, time
+sys.path.insert(0, sys.argv[1])           # the tests' source_first: the kernels from their sources
+from source_first import prefer_sources
+prefer_sources()
 t0 = time.perf_counter()
 import numba
 t1 = time.perf_counter()
-import numpy as np
-from palsctl.compiled import compiled
-loader = importlib.machinery.SourceFileLoader("kalman_kernel", sys.argv[1])
-k = importlib.util.module_from_spec(importlib.util.spec_from_loader("kalman_kernel", loader))
-sys.modules["kalman_kernel"] = k          # numba's cache finds a kernel's module by name
-loader.exec_module(k)
-n = 13
-a = [np.zeros(n), np.eye(n), np.eye(n), np.zeros((n, 2)), np.zeros(2), np.ones(n), np.eye(4), np.eye(4, n),
-     np.zeros(4), np.zeros(n), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, 4)), np.zeros((4, 4)),
-     np.zeros((4, 4)), np.zeros((4, 4)), np.zeros((n, 4)), np.zeros(4)]
+from palsctl.control.feedforward import default_calibration_path, load_calibration
+from palsctl.estimation.kalman import from_calibration
+from helpers import measurements
+cal = load_calibration(default_calibration_path(), "pals-suv")
 t2 = time.perf_counter()
-compiled(k.cycle, (k.spd_inverse,))(27.0, 0.002, 1e5, 1e5, 2000.0, *a)
-compiled(k.discretise)(0.002, np.eye(n), np.zeros((n, 2)), np.eye(n), np.zeros((n, 2)), np.eye(n), np.eye(n))
+from_calibration(cal, compiled=True).update(measurements(vehicle_speed=27.0), 0.0)
 print(json.dumps({"import": t1 - t0, "compile": time.perf_counter() - t2}))
 """
 
@@ -307,7 +290,7 @@ def startup(prefixes: list[Path], starts: int, tmp: Path) -> None:
     for label in ("empty cache", "warm cache"):
         runs = []
         for _ in range(max(1, starts // 2) if label == "warm cache" else 1):
-            r = subprocess.run([sys.executable, "-c", NUMBA_PROBE, str(KERNEL_PY)], env=env, capture_output=True,
+            r = subprocess.run([sys.executable, "-c", NUMBA_PROBE, str(REPO / "tests")], env=env, capture_output=True,
                                text=True, timeout=900, cwd=tmp)
             runs.append(json.loads(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else None)
         ok = [x for x in runs if x]
@@ -369,7 +352,7 @@ def main() -> None:
     ap.add_argument("--daemon-venv", type=Path, action="append", default=[],
                     help="a make install-daemon PREFIX (repeat to compare; default /tmp/palsctl-check)")
     ap.add_argument("--baseline", default="7b4a7c8", help="git revision with the numpy-form estimator")
-    ap.add_argument("--build-venv", type=Path, help="a venv with Cython and mypy: adds two candidates")
+    ap.add_argument("--build-venv", type=Path, help="a venv with Cython: adds the numpy form compiled as it is")
     ap.add_argument("--blocks", type=int, default=7)
     ap.add_argument("--cycles", type=int, default=1500, help="cycles per block (interpreted loops: 1/50)")
     ap.add_argument("--starts", type=int, default=5)
