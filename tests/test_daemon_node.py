@@ -5,11 +5,13 @@ plant would see."""
 
 import itertools
 import math
+from types import SimpleNamespace
 
 import can
 import pytest
 
 from palsctl.config import parse
+from palsctl.control import law_kernel
 from palsctl.control.feedforward import default_calibration_path, load_calibration
 from palsctl.telemetry.sink import QueueSink
 from helpers import CONTRACT, BusReader, ScriptedPlant, make_node, measurements, raw_payload
@@ -221,13 +223,11 @@ class Unhealthy:
 
 
 def _nan_controller(rig):
-    ctl = rig.node.step.laws["FF_PID"]
-    update = ctl.update
-
-    def nan_update(*a, **kw):
-        out = update(*a, **kw)
-        return out._replace(total=(math.nan,) + out.total[1:])
-    ctl.update = nan_update
+    """The running law's pitch gain NaN: its intent is NaN at every corner (the step kernel runs the law's
+    parameter row), which the gate refuses."""
+    law = rig.node.step.laws["FF_PID"]
+    pitch = SimpleNamespace(**dict(vars(law.pid.gains.pitch), kp=math.nan))     # (gains.PID refuses NaN)
+    law_kernel.pack_gains(law.params, pitch, law.pid.gains.roll)
 
 
 FAULT_CAUSES = {

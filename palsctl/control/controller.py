@@ -123,7 +123,11 @@ class Controller:
     period its own estimator is built for (None: the configuration's)."""
 
     def __init__(self, mode: str = "PID", calibration: Calibration | None = None, dt: float | None = None,
-                 gains: dict[str, AttitudeGains] | None = None, estimator=None, accel_source: str = "kalman"):
+                 gains: dict[str, AttitudeGains] | None = None, estimator=None, accel_source: str = "kalman",
+                 arrays: tuple | None = None):
+        """``arrays``: the law's parameter and state arrays (``law_kernel``'s
+        layout, as ``params()`` and ``state()`` give them) to pack and run on --
+        the control step's bank rows, which its kernel runs -- or None: its own."""
         if mode not in MODES:
             raise ValueError(f"mode: {mode!r} not one of {', '.join(MODES)}")
         if MODE_TABLE[mode].calibration and calibration is None:
@@ -137,7 +141,8 @@ class Controller:
         gains = DEFAULT if gains is None else gains
         if mode != "OFF" and mode not in gains:
             raise ValueError(f"gains: no gains for mode {mode} (given for {', '.join(gains) or 'none'})")
-        p, x = law_kernel.params(), law_kernel.state()
+        p, x = arrays if arrays is not None else (law_kernel.params(), law_kernel.state())
+        self.params = p          # the law's parameters (law_kernel's layout), packed once
         self.pid = AttitudePID(gains[mode] if mode != "OFF" else DEFAULT["PID"], p, x)   # OFF never runs it
         if accel_source not in SOURCES:
             raise ValueError(f"accel_source: {accel_source!r} not one of {', '.join(SOURCES)}")

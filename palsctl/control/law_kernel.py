@@ -36,6 +36,8 @@ import math
 
 import numpy as np
 
+from .inputs import FIELDS
+
 # --- p: parameters --------------------------------------------------------------
 KP_PITCH = 0           # [N m/rad], then KI [N m/(rad s)], KD [N m s/rad], the D filter [Hz]
 KP_ROLL = 4            # the same four for roll
@@ -84,6 +86,46 @@ G_LAST = 8             # the last gated command, overwritten by the new one [N m
 G_SAT = 12             # +1 / -1 / 0: the proposal beyond the upper / lower limit / inside
 NG = 16
 
+# --- s: the control step's state and settings (``step``) --------------------------
+S_RUNG = 0             # the rung the running law started on (its index in the contract's modes; OFF's at start)
+S_MASK = 1             # the lost corners' mask it started with (a change of either crossfades)
+S_FADE = 2             # the crossfade's weight of the new law, 0..1
+S_FROM = 3             # the command the crossfade left [N m] x4
+S_LAW_T = 7            # when the running law last ran [s] (NaN: not since its handover)
+S_STEP = 8             # the gate's step per frame on the running rung [N m]
+S_OUT = 9              # the law that ran this cycle: its kind (LAW_NONE: none)
+S_OUT_VALID = 10       # 1: its inputs were usable, 0: not (its intent zero)
+S_OUT_AX = 11          # the accelerations its feedforward used [m/s^2] (NaN: none)
+S_OUT_AY = 12
+S_PERIOD = 13          # the loop's nominal period [s]
+S_RAMP = 14            # a crossfade's duration [s] (safety.ramp_time_s)
+S_TIMEOUT = 15         # the actuators' command timeout [s] (safety.command_timeout_s)
+S_FADE_STEP = 16       # the gate's step per frame while a crossfade runs [N m]
+S_KIND = 17            # per rung (MAX_RUNGS): the kind of its law
+S_MAX_STEP = 17 + 8    # per rung: the gate's step per frame [N m]
+MAX_RUNGS = 8
+NS = 17 + 16
+# the laws' kinds (s[S_KIND + rung]): what a rung runs and on which inputs
+LAW_NONE = 0.0         # no law (OFF): zero intent
+LAW_PID = 1.0          # the attitude PID alone (palsctl.control.modes' ATTITUDE: attitude and rates): the
+                       # inputs it does not read are zeroed rather than refused when they are not finite
+LAW_FF = 2.0           # the PID and a feedforward model: every input finite, the accelerations given
+LAW_BAR = 3.0          # the virtual anti-roll bar: the ride heights alone
+# ``step``'s answer: bits
+GATED_OK = 1           # the gate ran and passed the proposal (every value finite)
+REALLOCATE = 2         # stopped after the law's intent (a corner lost or derated): re-allocate, then finish
+RAN = 4                # a law ran: its intent and parts are in io's outputs
+
+# --- v: the input vector (palsctl.control.inputs.FIELDS, SI): what the laws read where ------------
+V_PITCH = FIELDS.index("pitch")
+V_ROLL = FIELDS.index("roll")
+V_PITCH_RATE = FIELDS.index("pitch_rate")
+V_ROLL_RATE = FIELDS.index("roll_rate")
+V_HEIGHT = FIELDS.index("height_fl")     # FL; FR, RL, RR follow (palsctl.control.controller checks)
+V_SPEED = FIELDS.index("vehicle_speed")
+N_FIELDS = len(FIELDS)
+
+NAN = float("nan")
 TWO_PI = 2.0 * 3.141592653589793       # 2 math.pi (compiled, ``math`` is libc's: exp in C, no pi)
 MAX_FLOAT = 1.7976931348623157e308      # the largest finite float64
 
@@ -249,19 +291,161 @@ def gate(g, scale, max_step):
     return ok
 
 
+def reset(x):
+    """A law's state back to the start: integrals zero, the rate filters seeded on the next update."""
+    for i in range(x.shape[0]):
+        x[i] = 0.0
+
+
+def faded(w, new, old):
+    """A rung change's linear crossfade at weight ``w`` of the new law:
+    w new + (1 - w) old [N m]; ``w`` >= 1: ``new`` itself."""
+    if w >= 1.0:
+        return new
+    return w * new + (1.0 - w) * old
+
+
 def crossfade(g, w, new, old):
-    """g's proposal = w new + (1 - w) old per corner (a rung change's linear
-    crossfade, weight ``w`` of the new law); ``new`` and ``old`` [N m] x4 as
-    the step holds them. ``w`` >= 1: ``new`` itself."""
+    """g's proposal = ``faded(w, new, old)`` per corner; ``new`` and ``old``
+    [N m] x4 as the caller holds them."""
     for i in range(4):
-        if w >= 1.0:
-            g[G_PROPOSED + i] = new[i]
-        else:
-            g[G_PROPOSED + i] = w * new[i] + (1.0 - w) * old[i]
+        g[G_PROPOSED + i] = faded(w, new[i], old[i])
+
+
+def law_intent(s, P, X, io, g, v, t, dt, rung, mask, inputs_finite, ax, ay):
+    """The running rung's law for the cycle at ``t`` [s], ``dt`` [s] after the
+    last one (the control step, palsctl.runtime.step): on a change of ``rung``
+    (an index into the bank ``P``, ``X`` and s's per-rung slots) or of the lost
+    corners' ``mask``, the crossfade restarts from the last command (g's); on a
+    change of rung the law is handed over (the PID's state reset). The crossfade
+    advances by ``dt`` over s[S_RAMP]. The law runs ``dt`` after it last ran
+    (the nominal period after a handover), at most five periods, on the input
+    vector ``v``: the PID with the gate's saturation flags of the last cycle,
+    a feedforward at ``ax``, ``ay`` [m/s^2] (``inputs_finite``: every value of
+    ``v`` is finite; else a law that needs them all gives zero and freezes).
+    Its intent and parts go into io's outputs (zeros: no law, or inputs it
+    cannot use); s[S_OUT:S_OUT_AY + 1] say which law ran and how. True when a
+    law ran."""
+    if rung != s[S_RUNG] or mask != s[S_MASK]:
+        for i in range(4):
+            s[S_FROM + i] = g[G_LAST + i]
+        s[S_FADE] = 0.0
+        if rung != s[S_RUNG]:
+            kind = s[S_KIND + rung]
+            if kind == LAW_PID or kind == LAW_FF:
+                reset(X[rung])
+            s[S_LAW_T] = NAN
+            s[S_STEP] = s[S_MAX_STEP + rung]
+        s[S_RUNG] = rung
+        s[S_MASK] = mask
+    fade = s[S_FADE]
+    if fade < 1.0:
+        gap = dt                              # max(dt, 0), then min(1, ...), as Python's max and min take NaN
+        if 0.0 > gap:
+            gap = 0.0
+        fade = fade + gap / s[S_RAMP]
+        w = 1.0
+        if fade < 1.0:
+            w = fade
+        s[S_FADE] = w
+    kind = s[S_KIND + rung]
+    s[S_OUT] = kind
+    s[S_OUT_VALID] = 0.0
+    s[S_OUT_AX] = NAN
+    s[S_OUT_AY] = NAN
+    for i in range(12):                       # OUT_TOTAL, OUT_FF, OUT_PID
+        io[OUT_TOTAL + i] = 0.0
+    if kind == LAW_NONE:
+        return False
+    law_dt = s[S_PERIOD]
+    law_t = s[S_LAW_T]
+    if law_t == law_t:                        # not NaN: it ran since its handover
+        law_dt = t - law_t
+        if 0.0 > law_dt:
+            law_dt = 0.0
+        cap = 5.0 * s[S_PERIOD]
+        if cap < law_dt:
+            law_dt = cap
+    s[S_LAW_T] = t
+    if kind == LAW_BAR:
+        for i in range(4):
+            io[IN_HEIGHT + i] = v[V_HEIGHT + i]
+        if bar(P[rung], io):
+            s[S_OUT_VALID] = 1.0
+        return True
+    usable = inputs_finite
+    if not usable and kind == LAW_PID:        # the sum of what it reads, in the vector's order
+        total = 0.0
+        for i in range(N_FIELDS):
+            if i == V_PITCH or i == V_ROLL or i == V_PITCH_RATE or i == V_ROLL_RATE:
+                total += v[i]
+        usable = finite(total)
+    if not usable:
+        return True
+    io[IN_PITCH] = v[V_PITCH]
+    io[IN_ROLL] = v[V_ROLL]
+    io[IN_PITCH_RATE] = v[V_PITCH_RATE]
+    io[IN_ROLL_RATE] = v[V_ROLL_RATE]
+    for i in range(4):
+        io[IN_HEIGHT + i] = v[V_HEIGHT + i] if inputs_finite else 0.0
+        io[IN_SAT + i] = g[G_SAT + i]
+    io[IN_SPEED] = v[V_SPEED] if inputs_finite else 0.0
+    if kind == LAW_FF:
+        io[IN_AX] = ax
+        io[IN_AY] = ay
+    else:
+        io[IN_AX] = 0.0
+        io[IN_AY] = 0.0
+    feedforward_pid(P[rung], X[rung], io, law_dt)
+    s[S_OUT_VALID] = 1.0
+    s[S_OUT_AX] = io[IN_AX]
+    s[S_OUT_AY] = io[IN_AY]
+    return True
+
+
+def propose(s, g, io):
+    """g's proposal: the crossfade at s[S_FADE] from s's left command to the law's intent in io."""
+    w = s[S_FADE]
+    for i in range(4):
+        g[G_PROPOSED + i] = faded(w, io[OUT_TOTAL + i], s[S_FROM + i])
+
+
+def finish(s, g, dt, scale):
+    """The gate on the proposal g holds at the supervisor's ``scale``, ``dt``
+    [s] after the last command: from zero after a gap beyond the actuators'
+    command timeout (they sit at their fail-safe zero), by at most the running
+    rung's step per frame (the crossfade's while one runs). ``gate``'s answer."""
+    if dt > s[S_TIMEOUT]:
+        for i in range(4):
+            g[G_LAST + i] = 0.0
+    step = s[S_FADE_STEP]
+    if s[S_FADE] >= 1.0:
+        step = s[S_STEP]
+    return gate(g, scale, step)
+
+
+def step(s, P, X, io, g, v, t, dt, running, rung, mask, inputs_finite, ax, ay, reallocate, scale):
+    """The control step after the supervisor, one cycle: while ``running``
+    (ACTIVE or DEGRADED) ``law_intent`` and the crossfade proposed; else the
+    proposal held (the falling ``scale`` ramps it out); then ``finish``. With
+    ``reallocate`` (a corner lost or derated) it stops after the law's intent:
+    the caller re-allocates it, proposes (``faded`` into g) and calls
+    ``finish``. Returns the bits GATED_OK, REALLOCATE, RAN."""
+    code = 0
+    if running:
+        if law_intent(s, P, X, io, g, v, t, dt, rung, mask, inputs_finite, ax, ay):
+            code = RAN
+            if reallocate:
+                return code | REALLOCATE
+        propose(s, g, io)
+    if finish(s, g, dt, scale):
+        code = code | GATED_OK
+    return code
 
 
 # the kernels that the others call, callees first (palsctl.compiled's helpers for numba)
-NUMBA_HELPERS = (finite, leverage, beta, pid, delta_fz)
+NUMBA_HELPERS = (finite, leverage, beta, pid, delta_fz, feedforward_pid, bar, gate, faded, reset, law_intent, propose,
+                 finish)
 
 
 # --- the Python side's bindings (compiled with the module; not for numba) ----------------
@@ -349,21 +533,105 @@ class BoundGate:
             self.g[G_LAST + i] = 0.0
 
 
+class BoundStep:
+    """The control step's arrays bound to ``step`` once (see ``BoundLaw``): its
+    state and settings ``s``, the laws' bank ``P``, ``X`` (a row per rung), a
+    cycle's ``io``, the gate's ``g`` and the input vector ``v``
+    (palsctl.control.inputs.FIELDS, SI)."""
+
+    def __init__(self, s, P, X, io, g, v):
+        self.s, self.P, self.X, self.io, self.g, self.v = s, P, X, io, g, v
+
+    def cycle(self, m, t, dt, running, rung, mask, inputs_finite, ax, ay, reallocate, scale):
+        """``step`` on the inputs tuple ``m`` (FIELDS' order, copied into the
+        input vector; None: the vector holds the cycle's inputs already)."""
+        v = self.v
+        if m is not None:
+            values = tuple(m)           # a plain tuple (indexed in C)
+            for i in range(N_FIELDS):
+                v[i] = values[i]
+        return step(self.s, self.P, self.X, self.io, self.g, v, t, dt, running, rung, mask, inputs_finite, ax, ay,
+                    reallocate, scale)
+
+    def propose(self, new):
+        """g's proposal: the crossfade from s's left command to ``new`` [N m] x4 (a re-allocated intent)."""
+        s, g = self.s, self.g
+        w = s[S_FADE]
+        for i in range(4):
+            g[G_PROPOSED + i] = faded(w, new[i], s[S_FROM + i])
+
+    def finish(self, dt, scale):
+        """``finish``: the gate, after ``propose``."""
+        return finish(self.s, self.g, dt, scale)
+
+    def torque(self):
+        """The last gated command [N m] x4."""
+        g = self.g
+        return (g[G_LAST], g[G_LAST + 1], g[G_LAST + 2], g[G_LAST + 3])
+
+    def intent(self):
+        """The running law's intent [N m] x4 of the last cycle (zeros: none ran, or its inputs were unusable)."""
+        io = self.io
+        return (io[OUT_TOTAL], io[OUT_TOTAL + 1], io[OUT_TOTAL + 2], io[OUT_TOTAL + 3])
+
+    def output(self):
+        """The last cycle's law as (total, ff, pid, ax, ay, valid, arb) (``controller.ControllerOutput``'s
+        fields): the virtual bar's intent is its total and its arb part."""
+        io, s = self.io, self.s
+        total = (io[OUT_TOTAL], io[OUT_TOTAL + 1], io[OUT_TOTAL + 2], io[OUT_TOTAL + 3])
+        zero = (0.0, 0.0, 0.0, 0.0)
+        arb = total if s[S_OUT] == LAW_BAR else zero
+        return (total, (io[OUT_FF], io[OUT_FF + 1], io[OUT_FF + 2], io[OUT_FF + 3]),
+                (io[OUT_PID], io[OUT_PID + 1], io[OUT_PID + 2], io[OUT_PID + 3]), s[S_OUT_AX], s[S_OUT_AY],
+                s[S_OUT_VALID] == 1.0, arb)
+
+
 # --- allocation and the parameters' packing (start-up, Python objects) -----------------------
 def state():
     """A law's state array, as after ``reset``."""
     return np.zeros(NX)
 
 
-def reset(x):
-    """A law's state back to the start: integrals zero, the rate filters seeded on the next update."""
-    for i in range(NX):
-        x[i] = 0.0
-
-
 def integrals(x):
     """The PID's four integrals [rad s] (pitch front, pitch rear, roll front, roll rear)."""
     return [x[INTEGRAL], x[INTEGRAL + 1], x[INTEGRAL + 2], x[INTEGRAL + 3]]
+
+
+def law_kinds():
+    """{name: kind} of the laws' kinds for ``step_state`` (compiled, the LAW_* are C constants)."""
+    return {"none": LAW_NONE, "pid": LAW_PID, "ff": LAW_FF, "bar": LAW_BAR}
+
+
+def step_bits():
+    """``step``'s answer bits (GATED_OK, REALLOCATE, RAN) as Python sees them (compiled: C constants)."""
+    return GATED_OK, REALLOCATE, RAN
+
+
+def bank(n):
+    """The parameter and state arrays of ``n`` laws, a row each (``params``, ``state``)."""
+    P = np.zeros((n, NP))
+    for r in range(n):
+        P[r] = params()
+    return P, np.zeros((n, NX))
+
+
+def step_state(period, ramp, timeout, fade_step, kinds, max_steps, start):
+    """The control step's ``s``: the nominal ``period``, the crossfade's
+    ``ramp``, the actuators' command ``timeout`` [s], the gate's step per frame
+    while a crossfade runs (``fade_step``) and per rung (``max_steps``) [N m],
+    each rung's law kind (``kinds``: LAW_*); rung ``start`` running (OFF's),
+    no crossfade, no law run yet."""
+    if len(kinds) > MAX_RUNGS or len(kinds) != len(max_steps):
+        raise ValueError(f"step_state: {len(kinds)} rungs, {len(max_steps)} steps (at most {MAX_RUNGS})")
+    s = np.zeros(NS)
+    s[S_PERIOD], s[S_RAMP], s[S_TIMEOUT], s[S_FADE_STEP] = period, ramp, timeout, fade_step
+    for r, (kind, max_step) in enumerate(zip(kinds, max_steps)):
+        s[S_KIND + r], s[S_MAX_STEP + r] = kind, max_step
+    s[S_FADE] = 1.0
+    s[S_LAW_T] = NAN
+    s[S_RUNG] = start
+    s[S_STEP] = max_steps[start]
+    return s
 
 
 def inputs_outputs():

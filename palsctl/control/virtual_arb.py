@@ -35,8 +35,9 @@ ZERO4 = (0.0, 0.0, 0.0, 0.0)
 HEIGHTS_ONLY = (0, 0, 0, 0, 0, 0, 4)     # BoundLaw's field positions for inputs that are the four heights alone
 
 
-def _params(facts: VehicleFacts, stiffness: tuple[float, float]):
-    p = law_kernel.params()
+def _params(facts: VehicleFacts, stiffness: tuple[float, float], p=None):
+    """The bar's parameters packed into ``p`` (None: a new ``law_kernel.params()``)."""
+    p = law_kernel.params() if p is None else p
     law_kernel.pack_facts(p, facts)
     law_kernel.pack_bar(p, *stiffness)
     return p
@@ -55,12 +56,15 @@ def bar_torques(facts: VehicleFacts, stiffness: tuple[float, float], heights) ->
 class VirtualAntiRollBar:
     """Bars of ``gain`` times the passive car's roll stiffness, through beta."""
 
-    def __init__(self, facts: VehicleFacts, gain: float = 1.0):
+    def __init__(self, facts: VehicleFacts, gain: float = 1.0, params=None):
+        """``params``: the parameter array (``law_kernel``'s layout) to pack
+        into -- the control step's bank row, which its kernel runs -- or None."""
         if not gain >= 1.0 or not math.isfinite(gain):
             raise ValueError(f"virtual anti-roll bar gain: {gain} must be >= 1 (at least the passive car's bars)")
         self.facts = facts
         self.stiffness = (gain * facts.anti_roll_bar_front, gain * facts.anti_roll_bar_rear)
-        self._kernel = bind_law(_params(facts, self.stiffness))
+        self.params = _params(facts, self.stiffness, params)
+        self._kernel = bind_law(self.params)
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""

@@ -44,24 +44,32 @@ from collections import deque
 from functools import partial
 from typing import NamedTuple
 
+import numpy as np
+
 from ..bus.receive import Health, Receiver, RxLimits
 from ..config import Config
 from ..contract import Contract, contract as default_contract
+from ..control import law_kernel
 from ..control.allocation import allocate
-from ..control.controller import Controller, ControllerOutput, LawInputs, TorqueLimits
+from ..control.controller import Controller, ControllerOutput, TorqueLimits
 from ..control.feedforward import (Calibration, CalibrationError, actuator_ratings, default_calibration_path,
                                    load_calibration)
-from ..control.gate import NO_SATURATION, Gate
-from ..control.inputs import ControllerInputs, all_finite
+from ..control.inputs import FIELDS, ControllerInputs, all_finite
 from ..control.virtual_arb import VirtualAntiRollBar
 from ..errors import ConfigError
 from ..estimation import make_estimator
-from ..control.modes import FEEDFORWARD_MODES, TABLE as MODE_TABLE
+from ..control.modes import ATTITUDE, FEEDFORWARD_MODES, TABLE as MODE_TABLE
 from ..safety import REQUIRED, Decision, State, Supervisor
 
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
 RUNNING = (State.ACTIVE, State.DEGRADED)
 GRID_EPS = 1e-6          # [s] float slack when comparing loop time with a schedule
+NAN2 = (math.nan, math.nan)
+GATED_OK, REALLOCATE, RAN = law_kernel.step_bits()
+LAW_KINDS = law_kernel.law_kinds()
+if ATTITUDE != {"pitch", "roll", "pitch_rate", "roll_rate"} or MODE_TABLE["PID"].reads != ATTITUDE:
+    raise ImportError(f"modes: the PID rung reads {sorted(MODE_TABLE['PID'].reads)}, law_kernel's LAW_PID "
+                      "pitch, roll and their rates")
 
 
 def load_calibration_for(config: Config, log=None) -> Calibration | None:
@@ -108,16 +116,34 @@ class StepInputs(NamedTuple):
     mode_requests: tuple = ()   # ((mode, source), ...) in arrival order
 
 
+class LawView:
+    """The running law's ``ControllerOutput`` (total, ff, pid, ax, ay, valid,
+    arb) of the step's last cycle, built from the step kernel's arrays when
+    first read: records and telemetry read it every few cycles, the step
+    itself never. A view: read it before the next cycle."""
+
+    __slots__ = ("_output", "built")
+
+    def __init__(self, output):
+        self._output = output       # the kernel binding's ``output()``
+        self.built = None           # the ControllerOutput once read this cycle (the step clears it)
+
+    def __getattr__(self, name):
+        built = self.built
+        if built is None:
+            built = self.built = ControllerOutput._make(self._output())
+        return getattr(built, name)
+
+
 class StepOutput(NamedTuple):
     torque: tuple               # gated Rocker_Torque_Cmd [N m], the contract's corner order
     decision: Decision
-    law: ControllerOutput | None   # the running law's intent and parts (None: no law ran)
+    law: LawView | None         # the running law's intent and parts (None: no law ran)
 
 
 # the cycle's NamedTuples built from one tuple (``tuple.__new__``: the generated ``__new__`` with its
 # keyword handling costs ~0.3 us a build)
 _step_output = partial(tuple.__new__, StepOutput)
-_law_inputs = partial(tuple.__new__, LawInputs)
 
 
 def _or(bits) -> int:
@@ -201,35 +227,41 @@ class ControlStep:
         s = config.safety
         self.limits = configured_limits(config, calibration)
         self.period = 1.0 / config.loop.rate_hz
-        self._command_timeout = s.command_timeout_s
         gains = gains if gains is not None else config.gains.attitude_gains()
-        self.laws = {"PID": Controller("PID", None, self.period, gains)}
+        # the laws' parameters and state: a row per rung (the contract's modes), which the step kernel runs
+        self._rungs = {mode: r for r, mode in enumerate(c.modes)}
+        bank_p, bank_x = law_kernel.bank(len(c.modes))
+
+        def rows(mode):
+            return bank_p[self._rungs[mode]], bank_x[self._rungs[mode]]
+        self.laws = {"PID": Controller("PID", None, self.period, gains, arrays=rows("PID"))}
         self.estimator = None        # runs every cycle whichever mode is active; shared by the FF modes
         if calibration is not None:
             self.estimator = make_estimator(config.control.accel_source, calibration, self.period, compiled)
             for mode in FEEDFORWARD_MODES:
-                self.laws[mode] = Controller(mode, calibration, self.period, gains, estimator=self.estimator)
-            self.laws["VIRTUAL_ARB"] = VirtualAntiRollBar(calibration.facts, config.control.virtual_arb_gain)
+                self.laws[mode] = Controller(mode, calibration, self.period, gains, estimator=self.estimator,
+                                             arrays=rows(mode))
+            self.laws["VIRTUAL_ARB"] = VirtualAntiRollBar(calibration.facts, config.control.virtual_arb_gain,
+                                                          rows("VIRTUAL_ARB")[0])
         # the gate's slew per frame, whatever the time since the last one (a stall never buys a bigger
         # step): the rate limit, the virtual bar's own on its rung
-        self._max_step = {rung: self.limits.rate * self.period for rung in c.modes}
-        self._max_step["VIRTUAL_ARB"] = config.control.virtual_arb_rate_nm_per_s * self.period
-        # while a crossfade runs: the full rate limit (it leaves the previous law within
-        # ``safety.ramp_time_s`` whichever rung it enters)
-        self._fade_step = self._max_step["PID"]
+        max_step = {rung: self.limits.rate * self.period for rung in c.modes}
+        max_step["VIRTUAL_ARB"] = config.control.virtual_arb_rate_nm_per_s * self.period
         self.supervisor = Supervisor.from_config(s, self.period, calibrated=calibration is not None,
                                                  compiled=compiled)
         self.facts = calibration.facts if calibration is not None else None
         self.supervisor.request_mode(config.control.mode, 0.0, "configuration")
-        self._law_mask = 0                    # the lost corners' mask the running law started with:
-                                              # a change (or of the rung, ``_mode``) crossfades
         self._overrun_times: deque = deque()
-        self._mode = "OFF"
-        self._ramp = s.ramp_time_s
-        self._fade, self._fade_from = 1.0, ZERO4     # rung crossfade: weight of the new law, the command it left
-        self._gate = Gate(self.limits.torque)      # holds the proposal (the crossfade's) and the last command
-        self._saturated = NO_SATURATION       # the gate's flags of the last cycle: the PID's anti-windup
-        self._law_t: float | None = None      # when the running law last ran (None: since a handover)
+        # the step kernel (law_kernel.step): the running rung and its crossfade, the laws' clock, the gate
+        # (its proposal, last command and saturation flags: the PID's anti-windup on the next cycle); while a
+        # crossfade runs the gate slews at the full rate limit (it leaves the previous law within
+        # ``safety.ramp_time_s`` whichever rung it enters)
+        state = law_kernel.step_state(self.period, s.ramp_time_s, s.command_timeout_s, max_step["PID"],
+                                      [self._kind(self.laws.get(mode)) for mode in c.modes],
+                                      [max_step[mode] for mode in c.modes], self._rungs["OFF"])
+        self._kernel = k = law_kernel.BoundStep(state, bank_p, bank_x, law_kernel.inputs_outputs(),
+                                                law_kernel.gate_array(self.limits.torque), np.zeros(len(FIELDS)))
+        self._law = LawView(k.output)
         self._torque_valid = True
         self._corner_faults: tuple | None = None   # the last corner fault report seen, and the OR of its bits
         self._act_faults = 0
@@ -269,43 +301,36 @@ class ControlStep:
             accel = estimator.update(m, t)
         d = sup.step(t, dt, health, valid, act_faults, len(times), estimator is None or estimator.healthy,
                      self._torque_valid, can_state, foreign_frames, corner_faults, measured, measured_new)
+        ax, ay = accel if accel is not None else NAN2
         corners = sup.corners
-        law = None
-        if d.state in RUNNING:
-            mode = d.mode
-            if mode != self._mode or corners.mask != self._law_mask:
-                # a rung change or a corner lost: crossfade from the last command
-                self._fade_from, self._fade = self.torque, 0.0
-                if mode != self._mode:
-                    if mode in self.laws:
-                        self.laws[mode].handover()
-                    self._law_t = None
-                self._mode, self._law_mask = mode, corners.mask
-            fade = self._fade
-            if fade < 1.0:
-                fade = self._fade = min(1.0, fade + max(dt, 0.0) / self._ramp)
-            new = ZERO4
-            running = self.laws.get(mode)
-            if running is not None:
-                # the law's dt: since it last ran (the nominal period after a handover), at most 5 periods
-                law_dt = self.period if self._law_t is None else min(max(t - self._law_t, 0.0), 5.0 * self.period)
-                self._law_t = t
-                law = running.update(_law_inputs((self._rung_inputs(mode, m, finite), accel, self._saturated)),
-                                     law_dt)
-                new = law.total
-                lost = corners.lost
-                if lost or corners.derated:
-                    new = self._reallocate(new, m, lost, measured)
-            self._gate.propose(fade, new, self._fade_from)
-        # else: hold the last proposal; the falling scale ramps it out
-        if dt > self._command_timeout:       # the actuators timed out in the gap: they sit at zero (DBC)
-            self._gate.clear()
-        torque, self._torque_valid, self._saturated = self._gate.run(
-            d.scale, self._max_step[self._mode] if self._fade >= 1.0 else self._fade_step)
+        k = self._kernel
+        # the running rung's law, the crossfade, the gate (a lost or derated corner: the law's intent
+        # re-allocated between the kernel's two calls); not running: the proposal held, the falling scale
+        # ramps it out
+        code = k.cycle(m, t, dt, d.state in RUNNING, self._rungs[d.mode], corners.mask, finite, ax, ay,
+                       corners.lost or corners.derated, d.scale)
+        if code & REALLOCATE:
+            k.propose(self._reallocate(k.intent(), m, corners.lost, measured))
+            code |= k.finish(dt, d.scale)
+        torque = k.torque()
+        self._torque_valid = code & GATED_OK
         corners.note_command(torque)
+        law = None
+        if code & RAN:
+            law = self._law
+            law.built = None
         self.torque, self.decision, self.output, self.health, self.t = torque, d, law, health, t
         self.cycles += 1
         return _step_output((torque, d, law))
+
+    @staticmethod
+    def _kind(law) -> float:
+        """The step kernel's kind of ``law`` (law_kernel.LAW_*; None: no law, the OFF rung)."""
+        if law is None:
+            return LAW_KINDS["none"]
+        if isinstance(law, VirtualAntiRollBar):
+            return LAW_KINDS["bar"]
+        return LAW_KINDS["pid" if law.model is None else "ff"]
 
     def _note_overruns(self, t: float, skipped: int) -> None:
         """The loop missed ``skipped`` periods before ``t``: counted; more than
@@ -324,16 +349,6 @@ class ControlStep:
         corners = self.supervisor.corners
         return allocate(self.facts, heights, law, set(lost), corners.lost_torques(measured),
                         corners.limits(self.limits.torque))
-
-    def _rung_inputs(self, rung: str, m, finite: bool):
-        """The inputs for ``rung``'s law: the PID reads attitude and rates only
-        (``control.modes``), so what it does not read (a lost IMU accel, ride
-        heights) is zeroed rather than refused; the virtual bar checks its ride
-        heights itself."""
-        if finite or rung != "PID":
-            return m
-        reads = MODE_TABLE[rung].reads
-        return m._replace(**{f: 0.0 for f in m._fields if f not in reads})
 
     def _finite_where_valid(self, m, health) -> bool:
         msgs = health.messages
