@@ -27,7 +27,7 @@ from palsctl.control.controller import Controller, LawInputs
 from palsctl.control.feedforward import default_calibration_path, load_calibration
 from palsctl.control.gains import PID, AttitudeGains
 from palsctl.control.gate import Gate, gate
-from palsctl.control.inputs import ControllerInputs
+from palsctl.control.inputs import FIELDS, ControllerInputs
 from palsctl.control.virtual_arb import VirtualAntiRollBar
 from source_first import interpreted
 
@@ -51,11 +51,11 @@ def compiled_kernels():
     # functions, not cached on disk (a cache entry names its module, and this one is not importable)
     from numba import njit
     done = {}
-    for fn in (*K.NUMBA_HELPERS, K.feedforward_pid, K.bar, K.gate, K.crossfade):
+    for fn in dict.fromkeys((*K.NUMBA_HELPERS, K.crossfade, K.step)):
         done[fn.__name__] = njit(error_model="numpy")(
             types.FunctionType(fn.__code__, dict(K.__dict__, **done), fn.__name__))
     out.append(("numba", SimpleNamespace(**done, state=K.state, inputs_outputs=K.inputs_outputs,
-                                         gate_array=K.gate_array)))
+                                         gate_array=K.gate_array, bank=K.bank, step_state=K.step_state)))
     return out
 
 
@@ -168,6 +168,92 @@ def test_compiled_gate_matches_the_interpreted_source(seed, cycles, scales, bad)
         assert _close(_run_gate(kernel, limits, plan), ref), name
 
 
+# the step kernel's rungs as the control step builds them (the contract's modes: OFF, PID, FF_PID, FF_SS_PID,
+# VIRTUAL_ARB): their law kinds and parameter models (0: none, 1: fitted, 2: steady state)
+STEP_KINDS = (K.LAW_NONE, K.LAW_PID, K.LAW_FF, K.LAW_FF, K.LAW_BAR)
+STEP_MODELS = (0, 0, 1, 2, 0)
+
+
+def _run_step(kernel, P, setup, plan):
+    """``step`` over the cycles of ``plan`` (its arguments per cycle; a cycle that asks to re-allocate gets
+    the intent's proposal through ``faded`` from the re-allocation's ``new`` and then ``finish``, as the
+    control step does): every state, bank, io and gate array and the answer after each cycle."""
+    s = kernel.step_state(*setup)
+    X = kernel.bank(len(STEP_KINDS))[1]
+    io, g = kernel.inputs_outputs(), kernel.gate_array((150.0, 200.0, 250.0, 300.0))
+    out = []
+    for v, t, dt, running, rung, mask, inputs_finite, ax, ay, reallocate, scale, new in plan:
+        code = kernel.step(s, P, X, io, g, v, t, dt, running, rung, mask, inputs_finite, ax, ay, reallocate, scale)
+        if code & K.REALLOCATE:
+            for i in range(4):
+                g[K.G_PROPOSED + i] = kernel.faded(s[K.S_FADE], new[i], s[K.S_FROM + i])
+            code |= int(kernel.finish(s, g, dt, scale))
+        out.append(np.concatenate((s, X.ravel(), io, g, [code])))
+    return np.concatenate(out)
+
+
+@needs_compiled
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), cycles=st.integers(1, 60),
+       rungs=st.lists(st.integers(0, 4), min_size=60, max_size=60),
+       specials=st.lists(st.integers(0, 60), min_size=60, max_size=60))
+def test_compiled_step_matches_the_interpreted_source(seed, cycles, rungs, specials):
+    """The control step's kernel (palsctl.runtime.step's cycle after the supervisor) chained over random
+    cycles: rung changes and lost-corner masks (crossfades, handovers), not running (the proposal held),
+    non-finite inputs (the PID rung's zeroing, the others' refusal), NaN accelerations, re-allocation,
+    scales beyond 0..1, late and stalled cycles (the law's dt capped, the gate cleared after the timeout)."""
+    rng = np.random.default_rng(seed)
+    P = K.bank(len(STEP_KINDS))[0]
+    for r, model in enumerate(STEP_MODELS):
+        P[r] = _params(K, rng, model)
+    max_steps = tuple(rng.uniform(0.5, 40.0, len(STEP_KINDS)))
+    setup = (0.002, float(rng.uniform(0.01, 0.1)), 0.02, float(rng.uniform(0.5, 40.0)), STEP_KINDS, max_steps, 0)
+    plan, t = [], 0.0
+    for k in range(cycles):
+        dt = float(rng.choice([0.002, 0.002, 0.002, 0.004, 0.012, 0.03, -0.001]))   # late, stalled, time back
+        t += abs(dt)
+        v = rng.normal(0.0, 1.0, len(FIELDS)) * 0.1
+        v[FIELDS.index("vehicle_speed")] = rng.uniform(0.0, 45.0)
+        if specials[k] < len(FIELDS):
+            v[specials[k]] = rng.choice([NAN, INF, -INF])
+        rung = rungs[k] if rng.uniform() < 0.9 or k == 0 else rungs[k - 1]
+        plan.append((v, t, dt, bool(rng.uniform() < 0.85), rung, int(rng.choice([0, 0, 0, 1, 4])),
+                     math.isfinite(sum(v.tolist())), *(rng.normal(0.0, [3.0, 6.0]) if rng.uniform() < 0.9
+                                                       else (NAN, 1.0)),
+                     bool(rng.uniform() < 0.2), float(rng.choice([1.0, 1.0, 0.5, 0.0, 1.3, NAN])),
+                     tuple(rng.normal(0.0, 200.0, 4))))
+    with np.errstate(all="ignore"):
+        ref = _run_step(K, P, setup, plan)
+    for name, kernel in KERNELS:
+        assert _close(_run_step(kernel, P, setup, plan), ref), name
+
+
+def test_the_step_kernel_binding_is_the_step():
+    """``BoundStep`` (the control step's binding) copies the inputs tuple into its vector and runs ``step``:
+    the same arrays and answers as ``step`` on that vector."""
+    rng = np.random.default_rng(7)
+    P = law_kernel.bank(len(STEP_KINDS))[0]
+    for r, model in enumerate(STEP_MODELS):
+        P[r] = _params(K, rng, model)
+    setup = (0.002, 0.04, 0.02, 20.0, STEP_KINDS, (20.0, 20.0, 20.0, 20.0, 8.0), 0)
+    arrays = [(law_kernel.step_state(*setup), P.copy(), law_kernel.bank(5)[1], law_kernel.inputs_outputs(),
+               law_kernel.gate_array((250.0,) * 4), np.zeros(len(FIELDS))) for _ in range(2)]
+    bound = law_kernel.BoundStep(*arrays[1])
+    for k in range(200):
+        m = ControllerInputs(*rng.normal(0.0, 0.1, len(FIELDS)).tolist())
+        rung = (1, 2, 3, 4)[k // 50]
+        args = (k * 0.002, 0.002, True, rung, 0, True, 1.0, 2.0, False, 1.0)
+        s, P1, X, io, g, v = arrays[0]
+        v[:] = m
+        want = law_kernel.step(s, P1, X, io, g, v, *args)
+        assert bound.cycle(m, *args) == want
+        assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(*arrays))
+        assert bound.torque() == tuple(g[K.G_LAST:K.G_LAST + 4])
+        total, ff, pid, ax, ay, valid, arb = bound.output()
+        assert valid and total == tuple(io[K.OUT_TOTAL:K.OUT_TOTAL + 4]) == bound.intent()
+        assert arb == (total if rung == 4 else (0.0,) * 4)
+
+
 class GivenAccelerations:
     """The estimator of a law whose accelerations always come with its inputs (the step's shared one)."""
 
@@ -238,6 +324,7 @@ def test_the_extension_has_the_sources_functions_and_layout():
     if not COMPILED:
         pytest.skip("law_kernel's extension is not built here")
     names = ("pid", "delta_fz", "feedforward_pid", "bar", "gate", "crossfade", "leverage", "BoundLaw", "BoundGate",
-             "params", "state", "inputs_outputs", "gate_array")
+             "params", "state", "inputs_outputs", "gate_array", "faded", "law_intent", "propose", "finish", "step",
+             "BoundStep", "bank", "step_state")
     assert all(hasattr(law_kernel, n) for n in names)
     assert law_kernel.params().shape == (K.NP,) and law_kernel.inputs_outputs().shape == (K.NIO,)

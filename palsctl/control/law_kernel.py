@@ -25,7 +25,12 @@ Arrays (their layout is named by the index constants below):
   flags of the previous cycle) and outputs (total, feedforward and PID torque
   [N m] per corner: FL, FR, RL, RR);
 * ``g`` [NG]: the gate's proposal, limits, last command (written in place: the
-  new command) [N m] and saturation flags.
+  new command) [N m] and saturation flags;
+* ``s`` [NS]: the control step's state and settings (``step``: the running
+  rung, its crossfade, the laws' clock, the gate's steps per frame, each rung's
+  law kind), ``P`` [rungs, NP] and ``X`` [rungs, NX]: the laws' bank, a ``p``
+  and an ``x`` row per rung (``bank``), and ``v``: the cycle's input vector
+  (palsctl.control.inputs.FIELDS' order, SI; the receive kernel's ``inp``).
 
 Floating-point semantics are numpy's: NaN and infinity propagate, nothing
 raises; the arithmetic is the object code's that it replaced, operation for
