@@ -9,8 +9,10 @@ built in place; a baseline's worktree under /tmp, as daemon_speed.py builds
 it), legs interleaved over the rounds. The cycle is tests/test_steady_cycle.py's
 (FF_PID, the Kalman source, every input message each cycle, ACTIVE after the
 ramp; the receive states fed decoded values, as the batch does). Per cycle: the
-whole ``ControlStep.__call__``, and its part after ``Supervisor.step``
-returned (wrappers around both note the times; both trees pay them).
+whole ``ControlStep.__call__``, its part after ``Supervisor.step`` returned,
+and the call without the estimator's (``AccelerationKF.update``) and the
+supervisor's calls in it: the step's own glue, laws and gate (wrappers note
+the times; both trees pay them).
 """
 
 from __future__ import annotations
@@ -27,34 +29,46 @@ import numpy as np
 
 
 def leg(cycles: int) -> dict:
-    """This interpreter's tree: per-cycle [us] of the step and of its part after the supervisor (the
-    class's ``__call__`` and the supervisor's ``step`` wrapped here, in this leg's own interpreter)."""
+    """This interpreter's tree: per-cycle [us] of the step, of its part after the supervisor, and of
+    the estimator's and the supervisor's calls in it (the classes' methods wrapped here, in this leg's
+    own interpreter)."""
     sys.path.insert(0, str(Path.cwd() / "tests"))
     import test_steady_cycle
+    from palsctl.estimation.kalman import AccelerationKF
     from palsctl.runtime.step import ControlStep
     from palsctl.safety import Supervisor
     clock = time.perf_counter_ns
-    marks = []
-    real_call, real_sup = ControlStep.__call__, Supervisor.step
+    rows, row = [], {}
 
-    def call(self, inputs):
-        t0 = clock()
-        out = real_call(self, inputs)
-        marks.append((t0, marks.pop(), clock()))
-        return out
+    def wrap(cls, name, key, before, after):
+        real = getattr(cls, name)
 
-    def sup(self, *args, **kw):
-        d = real_sup(self, *args, **kw)
-        marks.append(clock())
-        return d
-    ControlStep.__call__, Supervisor.step = call, sup
+        def call(self, *args, **kw):
+            t0 = clock()
+            if before:
+                row.clear()
+            out = real(self, *args, **kw)
+            t1 = clock()
+            row[key] = (t0, t1)
+            if after:
+                rows.append(dict(row))
+            return out
+        setattr(cls, name, call)
+    wrap(ControlStep, "__call__", "call", True, True)
+    wrap(Supervisor, "step", "sup", False, False)
+    wrap(AccelerationKF, "update", "est", False, False)
     cycle = test_steady_cycle._driver()
     warm = 600
     for k in range(warm + cycles):
         out = cycle(k)
     assert out.decision.state.name == "ACTIVE" and out.decision.mode == "FF_PID", out.decision
-    m = np.array(marks[warm:], dtype=np.int64)
-    return {"whole": ((m[:, 2] - m[:, 0]) / 1000).tolist(), "after": ((m[:, 2] - m[:, 1]) / 1000).tolist()}
+    us = {"whole": [], "after": [], "glue": []}
+    for r in rows[warm:]:
+        (c0, c1), (s0, s1), (e0, e1) = r["call"], r["sup"], r.get("est", (0, 0))
+        us["whole"].append((c1 - c0) / 1000)
+        us["after"].append((c1 - s1) / 1000)
+        us["glue"].append((c1 - c0 - (s1 - s0) - (e1 - e0)) / 1000)
+    return us
 
 
 def run_leg(tree: Path, cycles: int) -> dict:
@@ -80,7 +94,7 @@ def main() -> None:
     from daemon_speed import baseline_tree
     here = Path(__file__).resolve().parent.parent
     legs = [("this tree", here), (f"baseline {a.baseline}", baseline_tree(a.baseline))]
-    got = {name: {"whole": [], "after": []} for name, _ in legs}
+    got = {name: {"whole": [], "after": [], "glue": []} for name, _ in legs}
     print(f"load: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
     for _ in range(a.rounds):
         for name, tree in legs:
@@ -88,9 +102,10 @@ def main() -> None:
             for k in r:
                 got[name][k] += r[k]
     for name, r in got.items():
-        print(f"  {name:20s} ControlStep call median {np.median(r['whole']):6.2f} us (p99 "
-              f"{np.percentile(r['whole'], 99):6.2f}) | after the supervisor {np.median(r['after']):6.2f} us "
-              f"(p99 {np.percentile(r['after'], 99):6.2f}), {len(r['whole'])} cycles")
+        print(f"  {name:16s} ControlStep call median {np.median(r['whole']):6.2f} us (p99 "
+              f"{np.percentile(r['whole'], 99):6.2f}) | after the supervisor {np.median(r['after']):5.2f} us "
+              f"(p99 {np.percentile(r['after'], 99):5.2f}) | all but the estimator and the supervisor "
+              f"{np.median(r['glue']):5.2f} us (p99 {np.percentile(r['glue'], 99):5.2f}), {len(r['whole'])} cycles")
     print(f"load: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
 
 

@@ -236,3 +236,39 @@ def test_shipped_config_daemon_defaults_and_study_share_gains_and_limits():
         paper = study_controller(mode, gains=TABLE_II, limit=166.0)   # the study's comparisons override both
         assert paper.step.laws[mode].pid.gains == TABLE_II[mode]
         assert paper.step.limits.torque == (166.0,) * 4
+
+
+def test_the_steps_law_output_is_a_view_of_the_running_laws_parts():
+    """The control step's ``output`` (StepOutput.law) is built from the step kernel's arrays when read:
+    FF_PID's total is its feedforward plus its PID at the estimator's accelerations; the virtual bar's rung
+    (the IMU's rates withheld) gives its intent as total and arb, no feedforward, PID or accelerations;
+    OFF runs no law (None). A view: read after the next cycle it shows that cycle."""
+    from palsctl.config import Config
+    from palsctl.runtime.batch import BatchController
+    b = BatchController(Config(), mode="FF_PID")
+    turn = inputs(roll=0.03, roll_rate=0.01, pitch=-0.01, accel_y=4.0, yaw_rate=0.15,
+                  steering_wheel_angle=0.4, height_fl=-0.01, height_fr=0.01)
+    k, dt = 0, b.step.period
+
+    def run(n, m=turn, **kw):
+        nonlocal k
+        for _ in range(n):
+            k += 1
+            b.update(m, k * dt, **kw)
+    run(600)
+    d, o = b.step.decision, b.step.output
+    assert d.mode == "FF_PID" and d.state.name == "ACTIVE"
+    assert o.valid and math.isfinite(o.ax) and o.ay > 1.0 and o.arb == (0.0,) * 4
+    assert o.total == tuple(f + p for f, p in zip(o.ff, o.pid)) and any(o.ff) and any(o.pid)
+    before = o.pid
+    run(1, turn._replace(roll_rate=0.05))
+    assert b.step.output is o and o.pid != before          # the same view, now the next cycle's parts
+    b.withheld = {"IMU_Rate": k * dt}
+    run(100)
+    o = b.step.output
+    assert b.step.decision.mode == "VIRTUAL_ARB"
+    assert o.valid and o.arb == o.total and any(o.total) and o.ff == o.pid == (0.0,) * 4 and math.isnan(o.ax)
+    b.withheld = {}
+    run(1, requests=(("OFF", "test"),))
+    run(50)
+    assert b.step.decision.mode == "OFF" and b.step.output is None

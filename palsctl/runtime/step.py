@@ -32,9 +32,18 @@ daemon's loop (through ``node.ControlNode``) and the batch simulator (through
 ``batch.BatchController``) call the same step with the same configuration, so
 a study's figure is the shipped daemon's figure.
 
+Everything after the supervisor -- the crossfade's start and progress, the
+handover, the law's ``dt``, the running law over the input vector, the fade,
+the gate and its saturation flags back to the PID -- is one call of
+``control.law_kernel.step`` over the step's preallocated arrays (the laws'
+parameters and state are a bank with a row per rung, which the ``Controller``
+and ``VirtualAntiRollBar`` objects pack into). Python stays at its edge: a
+lost or derated corner's re-allocation (``control.allocation``) runs between
+the kernel's intent and its gate.
+
 It returns the gated torque command, the supervisor's decision and the running
-law's intent; ``records.StepRecords`` turns them into Controller_Status and
-telemetry.
+law's intent and parts (a ``LawView``: built from the kernel's arrays when read);
+``records.StepRecords`` turns them into Controller_Status and telemetry.
 """
 
 from __future__ import annotations
