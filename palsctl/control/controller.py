@@ -24,7 +24,9 @@ its integrators freeze, and it reports ``valid = False``.
 
 The arithmetic is ``law_kernel.feedforward_pid`` over the law's preallocated
 arrays (compiled: no allocation, no Python objects); this class builds them
-once and the ``ControllerOutput`` each cycle.
+once and the ``ControllerOutput`` each cycle. The control step packs its laws
+into rows of its bank (``arrays``) and runs them through ``law_kernel.step``,
+not through ``update`` (its output a view built when read).
 """
 
 from __future__ import annotations
@@ -89,7 +91,9 @@ class ControllerOutput(NamedTuple):
 
 class Law(Protocol):
     """A control law of the ladder: the PID, the feedforward PID, the virtual
-    anti-roll bar. Pure: no clock, no limits."""
+    anti-roll bar. Pure: no clock, no limits. (The control step runs the same
+    arithmetic on its bank rows in ``law_kernel.step``: its handover resets the
+    row's state as ``handover`` does.)"""
 
     def update(self, inputs: LawInputs, dt: float) -> ControllerOutput:
         """One cycle ``dt`` [s] after the previous one (the step computes it once

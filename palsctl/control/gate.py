@@ -17,7 +17,9 @@ The order (clamp, scale, slew) is the one the laws' own clamps and the gate
 gave before issue 19 moved them here, so a law's intent gated here gives the
 same torques: the ramp scales what the actuators could give, not an intent
 beyond it. The arithmetic (and the step's crossfade into the proposal) is
-``law_kernel.gate`` over one preallocated array, compiled with the laws.
+``law_kernel.gate`` over one preallocated array, compiled with the laws; the
+control step runs it inside ``law_kernel.step`` on its own array, ``Gate`` and
+``GatedLaw`` are the offline tools' and the tests' way to it.
 """
 
 from __future__ import annotations
