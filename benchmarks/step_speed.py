@@ -13,6 +13,12 @@ whole ``ControlStep.__call__``, its part after ``Supervisor.step`` returned,
 and the call without the estimator's (``AccelerationKF.update``) and the
 supervisor's calls in it: the step's own glue, laws and gate (wrappers note
 the times; both trees pay them).
+
+Measured (issue 19, the orchestration after the supervisor into one
+``law_kernel.step`` call; --baseline 20498a3, the tree before it, --rounds 5
+--cycles 4000, 20000 cycles a side, 2 shared cores at load 5.3): after the
+supervisor 3.83 -> 1.99 us median (p99 19.3 -> 6.3 us); the step without the
+estimator and the supervisor 5.74 -> 3.74 us; the whole call 14.67 -> 12.21 us.
 """
 
 from __future__ import annotations
