@@ -24,7 +24,9 @@ its integrators freeze, and it reports ``valid = False``.
 
 The arithmetic is ``law_kernel.feedforward_pid`` over the law's preallocated
 arrays (compiled: no allocation, no Python objects); this class builds them
-once and the ``ControllerOutput`` each cycle.
+once and the ``ControllerOutput`` each cycle. The control step packs its laws
+into rows of its bank (``arrays``) and runs them through ``law_kernel.step``,
+not through ``update`` (its output a view built when read).
 """
 
 from __future__ import annotations
@@ -89,7 +91,9 @@ class ControllerOutput(NamedTuple):
 
 class Law(Protocol):
     """A control law of the ladder: the PID, the feedforward PID, the virtual
-    anti-roll bar. Pure: no clock, no limits."""
+    anti-roll bar. Pure: no clock, no limits. (The control step runs the same
+    arithmetic on its bank rows in ``law_kernel.step``: its handover resets the
+    row's state as ``handover`` does.)"""
 
     def update(self, inputs: LawInputs, dt: float) -> ControllerOutput:
         """One cycle ``dt`` [s] after the previous one (the step computes it once
@@ -123,7 +127,11 @@ class Controller:
     period its own estimator is built for (None: the configuration's)."""
 
     def __init__(self, mode: str = "PID", calibration: Calibration | None = None, dt: float | None = None,
-                 gains: dict[str, AttitudeGains] | None = None, estimator=None, accel_source: str = "kalman"):
+                 gains: dict[str, AttitudeGains] | None = None, estimator=None, accel_source: str = "kalman",
+                 arrays: tuple | None = None):
+        """``arrays``: the law's parameter and state arrays (``law_kernel``'s
+        layout, as ``params()`` and ``state()`` give them) to pack and run on --
+        the control step's bank rows, which its kernel runs -- or None: its own."""
         if mode not in MODES:
             raise ValueError(f"mode: {mode!r} not one of {', '.join(MODES)}")
         if MODE_TABLE[mode].calibration and calibration is None:
@@ -137,7 +145,8 @@ class Controller:
         gains = DEFAULT if gains is None else gains
         if mode != "OFF" and mode not in gains:
             raise ValueError(f"gains: no gains for mode {mode} (given for {', '.join(gains) or 'none'})")
-        p, x = law_kernel.params(), law_kernel.state()
+        p, x = arrays if arrays is not None else (law_kernel.params(), law_kernel.state())
+        self.params = p          # the law's parameters (law_kernel's layout), packed once
         self.pid = AttitudePID(gains[mode] if mode != "OFF" else DEFAULT["PID"], p, x)   # OFF never runs it
         if accel_source not in SOURCES:
             raise ValueError(f"accel_source: {accel_source!r} not one of {', '.join(SOURCES)}")
