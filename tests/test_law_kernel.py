@@ -1,6 +1,7 @@
-"""The laws' and the gate's kernels (palsctl.control.law_kernel) compiled
-against the same source interpreted, and the classes around them against the
-object code they replaced (tests/law_oracle.py).
+"""The laws', the gate's and the control step's kernels
+(palsctl.control.law_kernel) compiled against the same source interpreted,
+and the classes around them against the object code they replaced
+(tests/law_oracle.py).
 
 The compiled kernels are the wheel's Cython extension (present after ``pip
 install`` or ``setup.py build_ext --inplace``) and numba's compilation of the
@@ -8,7 +9,8 @@ same functions (``NUMBA_HELPERS``); each is held to the interpreted
 source to 1e-9 over random parameter sets (both feedforward models, the PID's
 gains) and random input sequences chained over cycles: saturation flags on
 and off, non-finite accelerations, ride heights and proposals, scales beyond
-0..1 and NaN, crossfade weights, stalls' long dt. A stale extension (the .py
+0..1 and NaN, crossfade weights, stalls' long dt; the step kernel over chained
+cycles of rung changes, lost-corner masks and re-allocation. A stale extension (the .py
 edited, not rebuilt) fails here too: its functions take other arguments or
 give other numbers."""
 
