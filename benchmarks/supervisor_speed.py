@@ -11,7 +11,10 @@ then two recorded input sequences, replayed through both supervisors:
    steady left turn on the scripted peer's bus, every message healthy): the
    arguments of every ``Supervisor.step`` call and the command noted after it;
 2. tests/test_safety_kernel.py's random scenario (stale messages, stalls,
-   corner faults, derating, latches, mode requests), where events are built.
+   corner faults, derating, latches, mode requests), where events are built;
+3. the call's own cost, caches warm: one steady cycle (PID, ACTIVE, every
+   message of a live receiver valid) handed in again and again, its Health
+   snapshot the receiver's.
 "before": the object code as it was (tests/safety_oracle.py); "after":
 palsctl.safety on its kernel (the Cython extension when built, else the
 interpreted source: the line says which). Each repeat times both, interleaved;
@@ -40,7 +43,9 @@ import safety_oracle  # noqa: E402
 import test_safety_kernel  # noqa: E402
 from helpers import ScriptedPlant, make_node, measurements  # noqa: E402
 from palsctl import safety, safety_kernel  # noqa: E402
+from palsctl.bus.receive import Receiver, RxLimits  # noqa: E402
 from palsctl.config import Config, parse  # noqa: E402
+from palsctl.contract import contract  # noqa: E402
 from palsctl.control.feedforward import default_calibration_path, load_calibration  # noqa: E402
 from palsctl.telemetry.sink import QueueSink  # noqa: E402
 
@@ -139,6 +144,30 @@ def replay(module, seq, requested: str, cfg: dict) -> tuple[np.ndarray, np.ndarr
     return np.array(t_step) / 1000, np.array(t_all) / 1000
 
 
+def hot(module, cycles: int) -> float:
+    """Median time [ns] per ``Supervisor.step`` of 5 repeats of ``cycles`` calls on one steady report."""
+    c = contract()
+    rx = Receiver.for_node(c.codec, "PALSCTL", RxLimits(), c.ranges, c.steps)
+    sup = module.Supervisor.from_config(replace(Config().safety, recovery_cycles=1), Config().loop.period, True,
+                                        "PID")
+    t, faults, measured = 0.0, (0, 0, 0, 0), (0.0,) * 4
+    for k in range(100):                      # to ACTIVE, the scale at 1
+        t += 0.002
+        for name, state in rx.states.items():
+            rx.on_values(name, dict.fromkeys(state.spec.signals, 0.0), t)
+        health = rx.health(t)
+        d = sup.step(t, 0.002, health, True, 0, 0, True, True, "error-active", 0, faults, measured, True)
+    assert d.state.name == "ACTIVE" and d.scale == 1.0, d
+    step, clock, times = sup.step, time.perf_counter_ns, []
+    for _ in range(5):
+        t0 = clock()
+        for k in range(cycles):
+            t += 0.002
+            step(t, 0.002, health, True, 0, 0, True, True, "error-active", 0, faults, measured, k % 5 == 0)
+        times.append((clock() - t0) / cycles)
+    return float(np.median(times))
+
+
 def compare(title: str, seq, requested: str, repeats: int, cfg: dict | None = None) -> None:
     cfg = cfg or {}
     res = {"before": ([], []), "after": ([], [])}
@@ -174,6 +203,13 @@ def main() -> None:
     seq = list(test_safety_kernel.scenario(1, args.cycles))
     compare("random faults scenario (PID requested)", seq, "PID", args.repeats,
             dict(recovery_cycles=5, latch_trips=3, latch_window_s=1.0))
+    res = {"before": [], "after": []}
+    for _ in range(args.repeats):
+        for name, module in (("before", safety_oracle), ("after", safety)):
+            res[name].append(hot(module, args.cycles))
+    b, a = np.median(res["before"]), np.median(res["after"])
+    print(f"one steady report again and again (PID, ACTIVE; {args.cycles} calls x 5, {args.repeats} interleaved "
+          f"repeats): step {b / 1000:.2f} -> {a / 1000:.2f} us ({b / a:.1f}x)")
     print(f"load average {os.getloadavg()[0]:.1f} after")
 
 

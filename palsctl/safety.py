@@ -433,7 +433,7 @@ class Supervisor:
         self._plans: dict = {}                           # names -> the kernel's plan of their report
         self._hv = np.zeros(L.H_FLAGS + L.HM_N * len(WATCHED), np.int64)   # the kernel's copy of the report
         self._iv = np.zeros(L.N_INPUTS)                  # the inputs ``inputs_valid`` checks
-        self._rejected = 0                               # IN_REJECTED: a mode request was refused since the last step
+        self._rejected = False                           # a mode request was refused since the last step
         self._pending: list = []
         self._faults: dict = {}                       # faults -> Fault (IntFlag construction is slow)
         self._decision: Decision | None = None        # the last cycle's, when it had no event (reused unchanged)
@@ -539,7 +539,7 @@ class Supervisor:
 
     def _reject(self, t: float, message: str) -> bool:
         self._pending.append(Event(t, "warning", message, "mode_rejected"))
-        self._rejected = L.IN_REJECTED
+        self._rejected = True
         return False
 
     # --- the cycle --------------------------------------------------------------
@@ -595,16 +595,16 @@ class Supervisor:
         cycle's Decision itself when nothing in it changed."""
         if health.names is not self._watch_names:
             self.watch(health.names)
-        flags = self._rejected
-        if can_state in _CAN_FLAGS:
-            flags |= _CAN_FLAGS[can_state]
-        self._rejected = 0
-        r = int(self._step(health._summary, t, dt, foreign_frames, overruns_last_s, actuator_faults, inputs_valid,
-                           estimator_ok, torque_valid, flags, corner_faults, measured if measured_new else None))
+        flags = _CAN_FLAGS.get(can_state, 0)
+        if self._rejected:
+            flags |= L.IN_REJECTED
+            self._rejected = False
+        r = self._step(health._summary, t, dt, foreign_frames, overruns_last_s, actuator_faults, inputs_valid,
+                       estimator_ok, torque_valid, flags, corner_faults, measured if measured_new else None)
         ev = r >> 32
         if not ev and self._decision is not None and not self._pending:
             return self._decision
-        faults = r & L.LOW32
+        faults = int(r & L.LOW32)
         events = self._events(ev, t, faults, inputs_valid, foreign_frames) if ev & L.EV_EVENTS or self._pending \
             else ()
         fault = self._faults.get(faults)
