@@ -595,7 +595,7 @@ class Supervisor:
         cycle's Decision itself when nothing in it changed."""
         if health.names is not self._watch_names:
             self.watch(health.names)
-        flags = _CAN_FLAGS.get(can_state, 0)
+        flags = _CAN_FLAGS[can_state] if can_state in _CAN_FLAGS else 0
         if self._rejected:
             flags |= L.IN_REJECTED
             self._rejected = False
