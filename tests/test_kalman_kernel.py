@@ -108,24 +108,29 @@ def test_a_covariance_that_is_not_positive_definite_gives_nan_in_every_kernel():
 
 
 @pytest.mark.skipif(not KERNELS, reason="no compiled kernel here (no extension built, no numba)")
-def test_the_steady_cycle_allocates_nothing_that_stays():
+@pytest.mark.parametrize("entry", ["update", "update_inputs"])
+def test_the_steady_cycle_allocates_nothing_that_stays(entry):
     """After warm-up the estimator's cycle, compiled (the extension the daemon
-    runs where built, else numba's), leaves no new memory blocks behind: the
-    block count after 3000 more cycles equals that after 300. (Interpreted, the
-    loops allocate a float per operation: tracing them would take minutes.)"""
+    runs where built, else numba's), over ControllerInputs or over the input
+    vector, leaves no new memory blocks behind: the block count after 3000
+    more cycles equals that after 300. (Interpreted, the loops allocate a
+    float per operation: tracing them would take minutes.)"""
     kf = from_calibration(CAL, compiled=True)
     m = measurements(accel_y=4.0, yaw_rate=4.0 / 27.0, vehicle_speed=27.0, steering_wheel_angle=math.radians(20.0))
+    if entry == "update_inputs":
+        m = np.array(m, dtype=float)
+    update = getattr(kf, entry)
     t = 0.0
     for _ in range(200):
         t += 0.002
-        kf.update(m, t)
+        update(m, t)
     tracemalloc.start(25)           # deep enough to see palsctl below numpy's frames
     try:
         counts = []
         for n in (300, 3000):
             for _ in range(n):
                 t += 0.002
-                kf.update(m, t)
+                update(m, t)
             # blocks still held that were allocated anywhere under palsctl's code
             snap = tracemalloc.take_snapshot().filter_traces([tracemalloc.Filter(True, "*/palsctl/*",
                                                                                  all_frames=True)])
