@@ -21,7 +21,7 @@ from setuptools import Extension, setup
 # the last bit)
 KERNELS = [Extension(name, [name.replace(".", "/") + ".py"], extra_compile_args=["-g0", "-ffp-contract=off"])
            for name in ("palsctl.control.input_kernel", "palsctl.estimation.kalman_kernel", "palsctl.control.law_kernel",
-                        "palsctl.safety_kernel", "palsctl.bus.rx_kernel")]
+                        "palsctl.safety_kernel", "palsctl.bus.rx_kernel", "palsctl.runtime.cycle_kernel")]
 
 # C semantics where they equal numpy's: no bounds or wrap-around checks (the
 # callers allocate every array with its shape), IEEE division (x/0 is inf or

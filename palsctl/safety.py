@@ -593,14 +593,29 @@ class Supervisor:
         The kernel reads the report (``safety_kernel.cycle``): the watched
         messages' validity and range errors, the error totals. Returns the last
         cycle's Decision itself when nothing in it changed."""
-        if health.names is not self._watch_names:
-            self.watch(health.names)
-        flags = _CAN_FLAGS[can_state] if can_state in _CAN_FLAGS else 0
+        self.plan(health.names)
+        flags = self.can_flags(can_state)
         if self._rejected:
             flags |= L.IN_REJECTED
             self._rejected = False
         r = self._step(health._summary, t, dt, foreign_frames, overruns_last_s, actuator_faults, inputs_valid,
                        estimator_ok, torque_valid, flags, corner_faults, measured if measured_new else None)
+        return self.decide(r, t, inputs_valid, foreign_frames)
+
+    def can_flags(self, can_state: str) -> int:
+        """The kernel's IN_* bits of the CAN controller's ``can_state``."""
+        return _CAN_FLAGS[can_state] if can_state in _CAN_FLAGS else 0
+
+    def plan(self, names: tuple) -> None:
+        """Plan the kernel's reading of health reports of ``names`` (a receiver's
+        ``expected``: the same tuple every cycle), unless planned already."""
+        if names is not self._watch_names:
+            self.watch(names)
+
+    def decide(self, r: int, t: float, inputs_valid: bool, foreign_frames: int) -> Decision:
+        """The Decision of a kernel cycle's answer ``r`` (``safety_kernel.cycle``:
+        fault bits, EV_* bits above bit 32): the events built in Python when it
+        says so; the last Decision itself when nothing in it changed."""
         ev = r >> 32
         if not ev and self._decision is not None and not self._pending:
             return self._decision

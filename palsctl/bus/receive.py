@@ -40,6 +40,7 @@ ST = {n: i for i, n in enumerate(K.STATE_COLUMNS)}      # the kernel's columns, 
 TIM = {n: i for i, n in enumerate(K.TIME_COLUMNS)}
 H_FLAGS = len(K.HEALTH_COLUMNS)                         # the health summary: totals, then HM_N figures a message
 HM_N = len(K.HEALTH_MESSAGE_COLUMNS)
+H_RANGE = K.HEALTH_COLUMNS.index("range_errors")
 HM_ACCEPTED, HM_RANGE = K.HEALTH_MESSAGE_COLUMNS.index("accepted"), K.HEALTH_MESSAGE_COLUMNS.index("range_errors")
 F_VALID, F_STALE, F_COUNTER_OK = 1, 2, 4                 # rx_kernel's flags of a message's health
 
@@ -351,8 +352,17 @@ class Receiver:
 
     def health(self, t: float) -> Health:
         self.kernel.health(t)
+        return self.snapshot(t)
+
+    def snapshot(self, t: float) -> Health:
+        """The health the kernel last computed (``health``, or the cycle kernel's), as a ``Health`` at ``t``."""
         return Health._snapshot(t, self.expected, self._index, self._hout.tolist(), self._last_valid.copy(),
                                 self.unknown_ids, self.unexpected)
+
+    @property
+    def range_errors(self) -> int:
+        """Frames refused for a value out of range or moved too far, so far, at the kernel's last health."""
+        return int(self._hout[H_RANGE])
 
 
 class Transmitter:

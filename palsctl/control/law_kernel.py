@@ -607,6 +607,11 @@ def law_kinds():
     return {"none": LAW_NONE, "pid": LAW_PID, "ff": LAW_FF, "bar": LAW_BAR}
 
 
+def gate_offsets():
+    """(G_PROPOSED, G_LIMIT, G_LAST, G_SAT): where the gate's array keeps what, as Python sees it (compiled: C constants)."""
+    return G_PROPOSED, G_LIMIT, G_LAST, G_SAT
+
+
 def step_bits():
     """``step``'s answer bits (GATED_OK, REALLOCATE, RAN) as Python sees them (compiled: C constants)."""
     return GATED_OK, REALLOCATE, RAN

@@ -80,8 +80,7 @@ class ControlNode:
         the loop skipped before it; ``requests``: ((mode, source), ...) from the
         loop's other channels (zenoh)."""
         t0 = time.perf_counter_ns()
-        inputs = self.reader.read(t, dt, self.port.can.state, self.port.foreign, overruns, requests)
-        out = self.step(inputs)
+        out, inputs = self.step.cycle(self.reader, t, dt, self.port.can.state, self.port.foreign, overruns, requests)
         self.port.send("Rocker_Torque_Cmd", out.torque)       # the contract's corner order: the signals' order
         status = self.records.status_due(t, out.decision)
         if status is not None:
@@ -111,8 +110,9 @@ class ControlNode:
                     detail = f": {port.last_receive_error}" if k == "receive_errors" else ""
                     self.journal.log(k, logging.WARNING, f"bus: {k.replace('_', ' ')} {n} so far{detail}", t)
             self._trouble = now
-        h = self.step.health
-        if h is not None and h.range_errors != self._range_errors:
+        inputs = self.step.inputs
+        if inputs is not None and inputs.range_errors != self._range_errors:
+            h = inputs.health
             self._range_errors = h.range_errors
             bad = ", ".join(n for n, m in h.messages.items() if m.range_errors)
             self.journal.log("range_errors", logging.WARNING,

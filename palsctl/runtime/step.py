@@ -51,6 +51,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from functools import partial
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
@@ -66,7 +67,10 @@ from ..control.feedforward import (Calibration, CalibrationError, actuator_ratin
 from ..control.inputs import FIELDS, ControllerInputs, all_finite
 from ..control.virtual_arb import VirtualAntiRollBar
 from ..errors import ConfigError
-from ..estimation import make_estimator
+from ..control.input_model import DriverInputModel
+from ..estimation import ImuAccelerations, make_estimator
+from ..estimation.kalman import AccelerationKF
+from .cycle_kernel import Cycle, codes
 from ..control.modes import ATTITUDE, FEEDFORWARD_MODES, TABLE as MODE_TABLE
 from ..safety import REQUIRED, Decision, State, Supervisor
 
@@ -76,6 +80,7 @@ GRID_EPS = 1e-6          # [s] float slack when comparing loop time with a sched
 NAN2 = (math.nan, math.nan)
 GATED_OK, REALLOCATE, RAN = law_kernel.step_bits()
 LAW_KINDS = law_kernel.law_kinds()
+CK = SimpleNamespace(**codes())     # the cycle kernel's estimator kinds and answer fields
 if ATTITUDE != {"pitch", "roll", "pitch_rate", "roll_rate"} or MODE_TABLE["PID"].reads != ATTITUDE:
     raise ImportError(f"modes: the PID rung reads {sorted(MODE_TABLE['PID'].reads)}, law_kernel's LAW_PID "
                       "pitch, roll and their rates")
@@ -124,6 +129,11 @@ class StepInputs(NamedTuple):
     overruns: int = 0           # periods the loop skipped just before this cycle
     mode_requests: tuple = ()   # ((mode, source), ...) in arrival order
 
+    @property
+    def range_errors(self) -> int:
+        """Frames refused for a value out of range or moved too far, so far (every message)."""
+        return self.health.range_errors
+
 
 class LawView:
     """The running law's ``ControllerOutput`` (total, ff, pid, ax, ay, valid,
@@ -163,6 +173,41 @@ def _or(bits) -> int:
     return out
 
 
+class LiveInputs:
+    """A cycle's inputs as the cycle kernel left them in the receive states
+    (``ControlStep.cycle``): ``t``, ``dt``, and built when first read, the
+    decoded inputs ``m`` and their ``health`` (records read them on the
+    telemetry grid). A view of the receive states: read it within its cycle."""
+
+    __slots__ = ("rx", "vector", "t", "dt", "_m", "_health")
+
+    def __init__(self, rx: Receiver, vector: np.ndarray):
+        self.rx, self.vector = rx, vector
+        self.t = self.dt = 0.0
+        self._m = self._health = None
+
+    def at(self, t: float, dt: float) -> "LiveInputs":
+        self.t, self.dt, self._m, self._health = t, dt, None, None
+        return self
+
+    @property
+    def m(self) -> ControllerInputs:
+        if self._m is None:
+            self._m = ControllerInputs._make(self.vector.tolist())
+        return self._m
+
+    @property
+    def health(self) -> Health:
+        if self._health is None:
+            self._health = self.rx.snapshot(self.t)
+        return self._health
+
+    @property
+    def range_errors(self) -> int:
+        """Frames refused for a value out of range or moved too far, so far (every message)."""
+        return self.rx.range_errors
+
+
 class InputReader:
     """The step's input edge: the receive states (``rx``, one per expected
     message; the I/O side feeds frames or decoded values into them) read into
@@ -182,8 +227,10 @@ class InputReader:
         self._corner_faults: tuple = ()
         self._corner_faults_at = 0            # Actuator_Health frames accepted when _corner_faults was read
         self._req = rx.states["Controller_Mode_Request"]
-        self._req_seen = (0, 0)               # (accepted, range_errors) of the mode request already handled
-        self._status_seen = 0                 # Actuator_Status frames already handed on
+        # Actuator_Status frames already handed on; Controller_Mode_Request frames accepted and refused
+        # already handled (shared with the cycle kernel: either path may run a cycle)
+        self.seen = np.zeros(3, np.int64)
+        self.live = LiveInputs(rx, self._inputs)
 
     def read(self, t: float, dt: float, can_state: str = "error-active", foreign_frames: int = 0,
              overruns: int = 0, requests: tuple = ()) -> StepInputs:
@@ -200,26 +247,31 @@ class InputReader:
                 self._corner_faults, self._corner_faults_at = tuple(int(ah[name]) for name in self._ah_faults), n
             corner_faults = self._corner_faults
         n = health.accepted("Actuator_Status")
-        measured_new = n != self._status_seen
-        self._status_seen = n
+        measured_new = n != self.seen[0]
+        self.seen[0] = n
         seen = (health.accepted("Controller_Mode_Request"), health.range_errors_of("Controller_Mode_Request"))
-        requests = tuple(requests) + self._can_requests(seen) if requests or seen != self._req_seen else ()
+        requests = tuple(requests) + self._can_requests(seen) if requests or seen != self._requests_seen() else ()
         return StepInputs(t, dt, health, self._make(self._inputs.tolist()), corner_faults, measured_new,
                           can_state, foreign_frames, overruns, requests)
 
     def _can_requests(self, seen: tuple) -> tuple:
         """Mode requests from the CAN Controller_Mode_Request frames since the
         last cycle (``seen``: its accepted frames and range errors now)."""
-        if seen == self._req_seen:
+        before = self._requests_seen()
+        if seen == before:
             return ()
         out = []
-        if seen[1] != self._req_seen[1]:
+        if seen[1] != before[1]:
             out.append(("<out of range>", "CAN Controller_Mode_Request"))
-        if seen[0] != self._req_seen[0]:
+        if seen[0] != before[0]:
             v = int(self._req.values["RequestedMode"])
             out.append((self._mode_names.get(v, f"value {v}"), "CAN Controller_Mode_Request"))
-        self._req_seen = seen
+        self.seen[1], self.seen[2] = seen
         return tuple(out)
+
+    def _requests_seen(self) -> tuple:
+        """(accepted, refused) Controller_Mode_Request frames already handled."""
+        return int(self.seen[1]), int(self.seen[2])
 
 
 class ControlStep:
@@ -277,10 +329,11 @@ class ControlStep:
         self.torque = ZERO4
         self.decision: Decision | None = None
         self.output = None
-        self.health = None
+        self.inputs = None             # the last cycle's (a StepInputs, or the reader's LiveInputs view)
         self.t = 0.0
         self.cycles = 0
         self.overruns = 0
+        self._cycle = self._cycle_reader = self._cycle_est = None   # the cycle kernel, bound on its first cycle
 
     # --- the cycle ----------------------------------------------------------------
     def __call__(self, inputs: StepInputs) -> StepOutput:
@@ -311,26 +364,99 @@ class ControlStep:
         d = sup.step(t, dt, health, valid, act_faults, len(times), estimator is None or estimator.healthy,
                      self._torque_valid, can_state, foreign_frames, corner_faults, measured, measured_new)
         ax, ay = accel if accel is not None else NAN2
-        corners = sup.corners
+        return self._act(t, dt, d, m, finite, ax, ay, measured, inputs)
+
+    def _act(self, t: float, dt: float, d: Decision, m, finite: bool, ax: float, ay: float, measured,
+             inputs) -> StepOutput:
+        """The cycle after the supervisor's Decision ``d``: the running rung's law,
+        the crossfade, the gate (a lost or derated corner: the law's intent
+        re-allocated between the kernel's two calls); not running: the proposal
+        held, the falling scale ramps it out."""
+        corners = self.supervisor.corners
         k = self._kernel
-        # the running rung's law, the crossfade, the gate (a lost or derated corner: the law's intent
-        # re-allocated between the kernel's two calls); not running: the proposal held, the falling scale
-        # ramps it out
         code = k.cycle(m, t, dt, d.state in RUNNING, self._rungs[d.mode], corners.mask, finite, ax, ay,
                        corners.lost or corners.derated, d.scale)
         if code & REALLOCATE:
             k.propose(self._reallocate(k.intent(), m, corners.lost, measured))
             code |= k.finish(dt, d.scale)
         torque = k.torque()
-        self._torque_valid = code & GATED_OK
         corners.note_command(torque)
+        return self._done(t, d, code, torque, inputs)
+
+    def _done(self, t: float, d: Decision, code: int, torque: tuple, inputs) -> StepOutput:
+        self._torque_valid = code & GATED_OK
         law = None
         if code & RAN:
             law = self._law
             law.built = None
-        self.torque, self.decision, self.output, self.health, self.t = torque, d, law, health, t
+        self.torque, self.decision, self.output, self.inputs, self.t = torque, d, law, inputs, t
         self.cycles += 1
         return _step_output((torque, d, law))
+
+    @property
+    def health(self) -> Health | None:
+        """The last cycle's input health (None before the first)."""
+        return self.inputs.health if self.inputs is not None else None
+
+    def cycle(self, reader: InputReader, t: float, dt: float, can_state: str = "error-active",
+              foreign_frames: int = 0, overruns: int = 0, requests: tuple = ()) -> tuple:
+        """One cycle on ``reader``'s receive states at ``t`` [s], ``dt`` [s] after
+        the previous one (the other arguments as ``InputReader.read``'s): the
+        cycle kernel (``cycle_kernel``) where nothing needs Python before the
+        supervisor, else ``self(reader.read(...))``. Returns (StepOutput, the
+        cycle's inputs: a ``StepInputs``, or the reader's ``LiveInputs`` view)."""
+        kernel = self._cycle if self._cycle_reader is reader and self._cycle_est is self.estimator \
+            else self._bind(reader)
+        if overruns:
+            self._note_overruns(t, overruns)
+        if requests or kernel is None:
+            inputs = reader.read(t, dt, can_state, foreign_frames, 0, requests)
+            return self(inputs), inputs
+        times = self._overrun_times
+        if times:
+            while times and times[0] < t - 1.0:
+                times.popleft()
+        sup = self.supervisor
+        sup.plan(reader.rx.expected)
+        answer = kernel.run(t, dt, sup.can_flags(can_state), foreign_frames, len(times), self._torque_valid)
+        top = answer >> CK.SHIFT
+        if top & CK.PYTHON:
+            inputs = reader.read(t, dt, can_state, foreign_frames, 0, requests)
+            return self(inputs), inputs
+        live = reader.live.at(t, dt)
+        d = sup.decide(answer & ((1 << CK.SHIFT) - 1), t, kernel.valid, foreign_frames)
+        if top & CK.CONTINUE:
+            m = live.m
+            health = live.health
+            measured = (m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr) \
+                if health.is_valid("Actuator_Status") else None
+            return self._act(t, dt, d, m, kernel.finite, kernel.ax, kernel.ay, measured, live), live
+        return self._done(t, d, top // CK.LAW, self._kernel.torque(), live), live
+
+    def _bind(self, reader: InputReader):
+        """The cycle kernel over ``reader``'s receive states and this step's arrays
+        (None where the estimator is not one the kernel knows)."""
+        est = self.estimator
+        kf = dm = None
+        if est is None:
+            kind = CK.EST_NONE
+        elif isinstance(est, AccelerationKF):
+            kind, kf = CK.EST_KALMAN, est._kernel
+        elif isinstance(est, DriverInputModel):
+            kind, dm = CK.EST_DRIVER, est._kernel
+        elif isinstance(est, ImuAccelerations):
+            kind = CK.EST_IMU
+        else:
+            kind = None
+        rx = reader.rx
+        ah = rx.states["Actuator_Health"]
+        rows = tuple(ah.rows.start + ah.spec.signals.index(f"Fault{c}") for c in self.contract.corners)
+        self._cycle = None if kind is None else Cycle(
+            rx.kernel, self.supervisor._k, self._kernel, kf, dm, kind, rx.index("Actuator_Health"), rows,
+            rx.index("Actuator_Status"), rx.index("Controller_Mode_Request"), FIELDS.index("meas_torque_fl"),
+            reader.seen)
+        self._cycle_reader, self._cycle_est = reader, est
+        return self._cycle
 
     @staticmethod
     def _kind(law) -> float:
