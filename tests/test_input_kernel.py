@@ -110,3 +110,12 @@ def test_the_imu_source_over_the_vector_is_the_imu_source_over_controller_inputs
     m = measurements(accel_x=1.5, accel_y=-3.0, roll=0.05, pitch=-0.02)
     imu = ImuAccelerations()
     assert imu.update_inputs(np.array(m, dtype=float), 0.0) == imu.update(m, 0.0)
+
+
+@pytest.mark.parametrize("bad", [np.zeros(L.N_VECTOR - 1), np.zeros(len(FIELDS), np.float32), np.zeros((2, 21))])
+def test_a_vector_the_kernels_would_read_beyond_is_refused(bad):
+    """The compiled kernels check no bounds: a short, narrow or 2-D vector is refused on binding."""
+    from palsctl.estimation.kalman import from_calibration
+    for estimator in (CAL.inputs.fresh(), from_calibration(CAL)):
+        with pytest.raises(ValueError, match="input vector"):
+            estimator.update_inputs(bad, 0.0)

@@ -25,6 +25,15 @@ V_BRAKE = 15              # 0..1
 V_SPEED = 16              # vehicle speed [m/s]
 VECTOR = {"accel_x": V_ACCEL_X, "accel_y": V_ACCEL_Y, "yaw_rate": V_YAW_RATE, "roll": V_ROLL, "pitch": V_PITCH,
           "steering_wheel_angle": V_STEER, "throttle": V_THROTTLE, "brake": V_BRAKE, "vehicle_speed": V_SPEED}
+N_VECTOR = max(VECTOR.values()) + 1   # the shortest vector the kernels may read (they check no bounds)
+
+
+def check_vector(v) -> None:
+    """Refuse an input vector the compiled kernels would read beyond (they run
+    without bounds checks): a 1-D float64 array of at least N_VECTOR values."""
+    if v.ndim != 1 or v.dtype.kind != "f" or v.itemsize != 8 or v.shape[0] < N_VECTOR:
+        raise ValueError(f"input vector: a float64 array of at least {N_VECTOR} values (FIELDS order), "
+                         f"not {v.dtype} {v.shape}")
 
 # --- the driver-input model's parameters ``p`` (control.input_model.InputModelFacts, SI) --------------------
 PARAMS = ("steering_ratio", "wheelbase", "understeer", "understeer_cubic", "ay_max", "drive_accel_max",

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import input_kernel
-from .input_layout import NO, NS, PARAMS, VECTOR
+from .input_layout import N_VECTOR, NO, NS, PARAMS, check_vector
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ class DriverInputModel:
         self.f = f
         self._p = f.array()
         self._s, self._out = np.zeros(NS), np.zeros(NO)
-        self._own = np.zeros(max(VECTOR.values()) + 1)      # update(m, t)'s vector
+        self._own = np.zeros(N_VECTOR)                       # update(m, t)'s vector
         self._kernel = input_kernel.Bound(self._p, self._s, self._out)
         self._v = None                                       # the vector bound to the kernel
         self.reset()
@@ -89,6 +89,7 @@ class DriverInputModel:
         order, SI; bound to the kernel on first use, so hand the same array
         every cycle): (ax, ay) [m/s^2]."""
         if v is not self._v:
+            check_vector(v)
             self._kernel.bind(v)
             self._v = v
         return self._kernel.update(t)

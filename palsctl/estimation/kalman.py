@@ -72,7 +72,7 @@ import numpy as np
 from ..compiled import compiled as compile_kernel
 from ..control import input_kernel
 from ..control.input_model import DriverInputModel
-from ..control.input_layout import VECTOR
+from ..control.input_layout import N_VECTOR, check_vector
 from . import kalman_kernel
 from .facts import EstimatorFacts
 from .kalman_layout import (AF, AR, AX, AXM, AYM, BAX, DR, DX, DY, N, NO, NP, NS, NU, NZ, O_AX, O_AY, P_A, P_B,
@@ -133,7 +133,7 @@ class AccelerationKF:
                         self._u, q, self.meas_cov, H, self._z, *work, self._out)
         self._kernel = kalman_kernel.Bound(*self._arrays)
         self._run = self._kernel.update              # (t) -> (ax, ay, healthy)
-        self._own = np.zeros(max(VECTOR.values()) + 1)   # update(m, t)'s input vector
+        self._own = np.zeros(N_VECTOR)                   # update(m, t)'s input vector
         self._v = None                                   # the input vector bound to the kernel
         # the kernel as the interpreter runs it (numpy scalars: an overflow warns, so update() silences it)
         self._interpreted = isinstance(kalman_kernel.update, types.FunctionType)
@@ -175,6 +175,7 @@ class AccelerationKF:
         arithmetic is C's (nothing warns); interpreted, numpy's scalar
         warnings are silenced."""
         if v is not self._v:
+            check_vector(v)
             self._kernel.bind(v)
             self._v = v
         if self._interpreted:
