@@ -148,22 +148,22 @@ def hot(module, cycles: int) -> float:
     """Median time [ns] per ``Supervisor.step`` of 5 repeats of ``cycles`` calls on one steady report."""
     c = contract()
     rx = Receiver.for_node(c.codec, "PALSCTL", RxLimits(), c.ranges, c.steps)
-    sup = module.Supervisor.from_config(replace(Config().safety, recovery_cycles=1), Config().loop.period, True,
-                                        "PID")
+    period = Config().loop.period
+    sup = module.Supervisor.from_config(replace(Config().safety, recovery_cycles=1), period, True, "PID")
     t, faults, measured = 0.0, (0, 0, 0, 0), (0.0,) * 4
     for k in range(100):                      # to ACTIVE, the scale at 1
-        t += 0.002
+        t += period
         for name, state in rx.states.items():
             rx.on_values(name, dict.fromkeys(state.spec.signals, 0.0), t)
         health = rx.health(t)
-        d = sup.step(t, 0.002, health, True, 0, 0, True, True, "error-active", 0, faults, measured, True)
+        d = sup.step(t, period, health, True, 0, 0, True, True, "error-active", 0, faults, measured, True)
     assert d.state.name == "ACTIVE" and d.scale == 1.0, d
     step, clock, times = sup.step, time.perf_counter_ns, []
     for _ in range(5):
         t0 = clock()
         for k in range(cycles):
-            t += 0.002
-            step(t, 0.002, health, True, 0, 0, True, True, "error-active", 0, faults, measured, k % 5 == 0)
+            t += period
+            step(t, period, health, True, 0, 0, True, True, "error-active", 0, faults, measured, k % 5 == 0)
         times.append((clock() - t0) / cycles)
     return float(np.median(times))
 

@@ -167,9 +167,7 @@ def test_kalman_source_runs_in_the_node_every_cycle():
         node = make_node(cfg, a, NullSink(), CAL)
         kf = node.step.estimator
         assert isinstance(kf, AccelerationKF) and node.step.laws["FF_PID"].estimator is kf
-        calls = []
-        update = kf.update
-        kf.update = lambda m, t: calls.append(t) or update(m, t)
+        calls = []                  # the filter's own clock after each cycle (the step's kernel runs it in C)
         plant = ScriptedPlant(b)
         m = measurements(steering_wheel_angle=math.radians(25.0), vehicle_speed=27.0, accel_y=4.0,
                          yaw_rate=4.0 / 27.0)
@@ -181,9 +179,10 @@ def test_kalman_source_runs_in_the_node_every_cycle():
             plant.send(m)
             node.drain(k * 0.002)
             node.cycle(k * 0.002, 0.002, requests=requests)
+            calls.append(kf.t_last)
     finally:
         a.shutdown()
         b.shutdown()
     assert calls == [k * 0.002 for k in range(300)], "once per cycle, with the cycle's time, in every mode"
     assert node.decision.mode == "PID" and node.decision.state == State.ACTIVE
-    assert ay_ff == pytest.approx(update(m, 0.4)[1], abs=0.3), "the feedforward used its estimate"
+    assert ay_ff == pytest.approx(kf.update(m, 0.4)[1], abs=0.3), "the feedforward used its estimate"

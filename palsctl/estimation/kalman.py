@@ -77,7 +77,8 @@ from . import kalman_kernel
 from .facts import EstimatorFacts
 from .kalman_layout import (AF, AR, AX, AXM, AYM, BAX, DR, DX, DY, N, NO, NP, NS, NU, NZ, O_AX, O_AY, P_A, P_B,
                             P_CF, P_CR, P_DT, P_IMU_LAG, P_MASS, P_NIS_LIMIT, P_NIS_WINDOW, P_RELAXATION,
-                            P_SETTLE_TIME, P_YAW_INERTIA, R, R_STD, RM, S_HEALTHY, S_NIS, VX, VY)
+                            P_SETTLE_TIME, P_YAW_INERTIA, R, R_STD, RM, S_HEALTHY, S_NIS, S_STARTED, S_T_LAST, VX,
+                            VY)
 
 # process noise densities (sqrt of Q per second), in the units of each state per sqrt(s)
 Q_DENSITY = {VY: 0.05, R: 0.02, AF: 0.002, AR: 0.002, DY: 0.3, DR: 0.15,
@@ -164,6 +165,11 @@ class AccelerationKF:
     def healthy(self) -> bool:
         """The last update's health (the kernel's scalar state: the step's cycle kernel updates it too)."""
         return self._s.item(S_HEALTHY) == 1.0
+
+    @property
+    def t_last(self) -> float | None:
+        """The time [s] of the last update (None: none since the start or a reset)."""
+        return self._s.item(S_T_LAST) if self._s.item(S_STARTED) else None
 
     @property
     def nis(self) -> float:
