@@ -34,23 +34,25 @@ CASES = ((None, "passive"), ("PID", "pals"), ("FF_PID", "pals"))
 
 
 def timed(controller):
-    """``controller`` with its ``update`` wrapped to sum its CPU time [s] in
-    ``controller.cpu`` (an instance attribute shadowing the method)."""
-    update = controller.update
+    """``controller`` with its ``update_vector`` (the loop's call of the daemon's
+    step) wrapped to sum its CPU time [s] in ``controller.cpu`` (an instance
+    attribute shadowing the method)."""
+    update = controller.update_vector
     controller.cpu = 0.0
 
-    def update_timed(m, t):
+    def update_timed(v, t):
         c0 = time.process_time()
-        out = update(m, t)
+        out = update(v, t)
         controller.cpu += time.process_time() - c0
         return out
 
-    controller.update = update_timed
+    controller.update_vector = update_timed
     return controller
 
 
 def one(mode, car, man):
-    """(real-time factor, CPU us per period, controller CPU us per period or None)."""
+    """(the run's own real-time factor, CPU us per period of the loop, of it the
+    controller's or None, and the run's wall time [s]: its summary's)."""
     vehicle = load_vehicle(car)
     controller = make_controller(mode)
     if controller is not None:
@@ -59,7 +61,8 @@ def one(mode, car, man):
     r = simulate(vehicle, man, controller=controller)
     cpu = time.process_time() - c0
     n = len(r.t)
-    return r.realtime_factor, 1e6 * cpu / n, (1e6 * controller.cpu / n if controller is not None else None)
+    return (r.realtime_factor, 1e6 * cpu / n, (1e6 * controller.cpu / n if controller is not None else None),
+            r.wall_time)
 
 
 def main() -> None:
@@ -83,7 +86,10 @@ def main() -> None:
         line = f"  {mode or 'passive':<8} {rtf:7.1f} x real time (wall), {cpu:6.1f} us CPU per period"
         if mode is not None:
             step = statistics.median(r[2] for r in rows[mode])
-            line += f"; controller.update {step:6.1f} us ({100 * step / cpu:.0f} %)"
+            # the run's wall time against the passive car's run beside it, repeat by repeat
+            ratio = statistics.median(a[3] / b[3] for a, b in zip(rows[mode], rows[None]))
+            line += (f"; controller.update_vector {step:6.1f} us ({100 * step / cpu:.0f} %); wall time "
+                     f"{ratio:.2f} x the passive car's")
         print(line)
 
 

@@ -3,8 +3,10 @@
 The loop owns time. Every control period it asks the manoeuvre's driver program
 for steering and pedals, samples the sensors, asks the controller (any object
 with ``update(measurements, t)`` returning four LSS torques [N m], or an object
-with a ``total`` attribute holding them) and advances the compiled plant by whole
-plant steps. With ``controller=None`` the actuators get zero torque.
+with a ``total`` attribute holding them; one with ``update_vector(v, t)``, the
+daemon's step in ``palsctl.runtime.batch``, reads the sensors' array in place
+and returns its gated torques) and advances the compiled plant by whole plant
+steps. With ``controller=None`` the actuators get zero torque.
 
 Per period the driver program and the controller run as Python, the sensors as
 one compiled call, and the plant's inputs, the log row, the rollover check and
@@ -224,6 +226,7 @@ def simulate(vehicle: Vehicle, manoeuvre, controller=None, *, dt: float = PLANT_
     rollover = RolloverDetector(vehicle)
     if controller is not None and hasattr(controller, "health_source"):   # the daemon's step: it hears the drives
         controller.health_source = ActuatorHealthReport(plant, default_contract())
+    vector = hasattr(controller, "update_vector")
     n = int(math.ceil(manoeuvre.duration / control_period)) + 1
     data = np.zeros((n, len(LOG_CHANNELS)))
     zero = (0.0, 0.0, 0.0, 0.0)
@@ -242,7 +245,9 @@ def simulate(vehicle: Vehicle, manoeuvre, controller=None, *, dt: float = PLANT_
         cmd = program.command(t, obs)
         steer, throttle, brake = cmd.steer, cmd.throttle, cmd.brake
         torque = zero
-        if controller is not None:
+        if vector:            # the daemon's step: the sample vector in place, its gated (finite) torques
+            torque = controller.update_vector(sense.sample_vector(plant, steer, throttle, brake), t)
+        elif controller is not None:
             torque = _torques(controller.update(sense.sample(plant, steer, throttle, brake), t))
         n_steps = 0 if k == n - 1 else n_sub
         if n_steps:

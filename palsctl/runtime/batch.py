@@ -82,7 +82,7 @@ class BatchController:
             row = rx.states[spec.name].rows.start
             for i, signal in enumerate(spec.signals if plan else ()):
                 field[row + i], factor[row + i] = plan[signal]
-        self._sample = np.zeros(len(FIELDS))
+        self._sample = self._own = np.zeros(len(FIELDS))      # the sample vector offer_due reads; update's copy
         self.offers = (offers, self._times, field, factor, self._sample)     # offer_due's schedule, bound
         rx.kernel.bind_offers(*self.offers)
         self._offer_due = rx.kernel.offer_due
@@ -125,17 +125,34 @@ class BatchController:
     def update(self, m, t: float, can_state: str = "error-active", overruns: int = 0,
                requests: tuple = ()) -> tuple:
         """One control period at time ``t`` [s] with the sensor sample ``m`` (SI,
-        the ControllerInputs fields): the gated torque command [N m].
-        ``can_state``, ``overruns``, ``requests``: as the daemon's loop passes
-        them (``StepInputs``; the studies' scripts)."""
-        self._sample[:] = m
+        the ControllerInputs fields in their order): the gated torque command
+        [N m]. ``can_state``, ``overruns``, ``requests``: as the daemon's loop
+        passes them (``StepInputs``; the studies' scripts)."""
+        self._own[:] = m
+        return self.update_vector(self._own, t, can_state, overruns, requests)
+
+    def update_vector(self, v: np.ndarray, t: float, can_state: str = "error-active", overruns: int = 0,
+                      requests: tuple = ()) -> tuple:
+        """``update`` of the sample vector ``v`` (float64, the ControllerInputs
+        fields' order; read in place: ``SensorModel.sample_vector``'s array)."""
+        if v is not self._sample:
+            self._bind_sample(v)
         python = self._offer_due(t, GRID_EPS)
         if python:
             if python < 0:
-                raise ValueError(f"a NaN among the sensor values at t = {t} s: {m}")
+                raise ValueError(f"a NaN among the sensor values at t = {t} s: {v.tolist()}")
             for j, spec in enumerate(self._send):
                 if python >> j & 1:
                     self.reader.rx.on_values(spec.name, self._actuator_health(t), t, quantise=True)
         dt = self.step.period if self._t_prev is None else t - self._t_prev
         self._t_prev = t
         return self.step.cycle(self.reader, t, dt, can_state, 0, overruns, requests)[0].torque
+
+    def _bind_sample(self, v: np.ndarray) -> None:
+        """Read the sensor values from ``v`` from now on (offer_due's sample vector)."""
+        if v.dtype != np.float64 or v.shape != (len(FIELDS),) or not v.flags.c_contiguous:
+            raise ValueError(f"a sample vector is {len(FIELDS)} contiguous float64, got {v.dtype} {v.shape}")
+        offers, times, field, factor, _ = self.offers
+        self.offers = (offers, times, field, factor, v)
+        self.reader.rx.kernel.bind_offers(*self.offers)
+        self._sample = v

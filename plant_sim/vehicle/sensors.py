@@ -174,6 +174,13 @@ class SensorModel:
              self.noise, self.alpha, self._truth, self.buffer, 0, self.delay, self._out)
 
     def sample(self, plant, steer: float, throttle: float, brake: float) -> Measurements:
+        """One sample of every sensor."""
+        return Measurements._make(self.sample_vector(plant, steer, throttle, brake).tolist())
+
+    def sample_vector(self, plant, steer: float, throttle: float, brake: float) -> np.ndarray:
+        """``sample`` as the float64 array of the Measurements fields (the same
+        array each call, overwritten by the next: a controller reading vectors,
+        ``BatchController.update_vector``, takes it without a copy)."""
         rate = 0.0 if self._prev_steer is None else (steer - self._prev_steer) / self.dt
         self._prev_steer = steer
         if self.filtered is None:               # start the filters and delays settled
@@ -187,4 +194,4 @@ class SensorModel:
         _sample(plant.x, plant.aux, plant.p, steer, rate, throttle, brake, self._truth, self._draws[self._k],
                 self.bias, self.noise, self.alpha, self.filtered, self.buffer, self.head, self.delay, self._out)
         self._k += 1
-        return Measurements._make(self._out.tolist())
+        return self._out
