@@ -28,13 +28,14 @@ def drive(mode: str, cycles: list, measured=None) -> dict:
     configuration otherwise). ``measured(k, last_command)``, if given, writes
     cycle ``k``'s measured torques into its row first (a drive answering the
     commands: the caller's model) -- so the rows that ran are the ones to send
-    to the reference. Returns per cycle: torque, state, rung, fault bits."""
+    to the reference. Returns per cycle: torque, state, rung, fault bits, the
+    events' messages."""
     from palsctl.config import Config
     from palsctl.control.inputs import FIELDS, ControllerInputs
     from palsctl.runtime.batch import BatchController
 
     batch = BatchController(Config(), mode=mode)
-    out = {"torque": [], "state": [], "mode": [], "faults": []}
+    out = {"torque": [], "state": [], "mode": [], "faults": [], "events": []}
     last = (0.0, 0.0, 0.0, 0.0)
     k_time = 0
     for k, c in enumerate(cycles):
@@ -54,6 +55,7 @@ def drive(mode: str, cycles: list, measured=None) -> dict:
         out["state"].append(int(d.state))
         out["mode"].append(d.mode)
         out["faults"].append(int(d.faults))
+        out["events"].append([e.message for e in d.events])
     return out
 
 
