@@ -169,7 +169,7 @@ if (len(CAUSES) != L.N_CAUSES or CAUSES.index(ESTIMATOR) != L.B_ESTIMATOR or CAU
         or tuple(s.field for s in _C.inputs) != FIELDS or len(FIELDS) != L.N_INPUTS):
     raise ImportError("palsctl.safety_kernel's layout does not match the contract's messages, modes, faults "
                       "or inputs")
-_CAN_FLAGS = {CAN_PASSIVE: L.IN_CAN_PASSIVE, CAN_BUS_OFF: L.IN_CAN_BUS_OFF}
+CAN_FLAGS = {CAN_PASSIVE: L.IN_CAN_PASSIVE, CAN_BUS_OFF: L.IN_CAN_BUS_OFF}   # the kernel's IN_* bits
 
 
 def fault_names(faults: int) -> list[str]:
@@ -594,17 +594,13 @@ class Supervisor:
         messages' validity and range errors, the error totals. Returns the last
         cycle's Decision itself when nothing in it changed."""
         self.plan(health.names)
-        flags = self.can_flags(can_state)
+        flags = CAN_FLAGS.get(can_state, 0)
         if self._rejected:
             flags |= L.IN_REJECTED
             self._rejected = False
         r = self._step(health._summary, t, dt, foreign_frames, overruns_last_s, actuator_faults, inputs_valid,
                        estimator_ok, torque_valid, flags, corner_faults, measured if measured_new else None)
         return self.decide(r, t, inputs_valid, foreign_frames)
-
-    def can_flags(self, can_state: str) -> int:
-        """The kernel's IN_* bits of the CAN controller's ``can_state``."""
-        return _CAN_FLAGS[can_state] if can_state in _CAN_FLAGS else 0
 
     def plan(self, names: tuple) -> None:
         """Plan the kernel's reading of health reports of ``names`` (a receiver's

@@ -72,7 +72,7 @@ from ..estimation import ImuAccelerations, make_estimator
 from ..estimation.kalman import AccelerationKF
 from .cycle_kernel import Cycle, codes
 from ..control.modes import ATTITUDE, FEEDFORWARD_MODES, TABLE as MODE_TABLE
-from ..safety import REQUIRED, Decision, State, Supervisor
+from ..safety import CAN_FLAGS, REQUIRED, Decision, State, Supervisor
 
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
 RUNNING = (State.ACTIVE, State.DEGRADED)
@@ -81,6 +81,8 @@ NAN2 = (math.nan, math.nan)
 GATED_OK, REALLOCATE, RAN = law_kernel.step_bits()
 LAW_KINDS = law_kernel.law_kinds()
 CK = SimpleNamespace(**codes())     # the cycle kernel's estimator kinds and answer fields
+_SHIFT, _PYTHON, _CONTINUE, _LAW = CK.SHIFT, CK.PYTHON, CK.CONTINUE, CK.LAW
+_LOW = (1 << CK.SHIFT) - 1          # the supervisor's part of the answer
 if ATTITUDE != {"pitch", "roll", "pitch_rate", "roll_rate"} or MODE_TABLE["PID"].reads != ATTITUDE:
     raise ImportError(f"modes: the PID rung reads {sorted(MODE_TABLE['PID'].reads)}, law_kernel's LAW_PID "
                       "pitch, roll and their rates")
@@ -418,20 +420,20 @@ class ControlStep:
                 times.popleft()
         sup = self.supervisor
         sup.plan(reader.rx.expected)
-        answer = kernel.run(t, dt, sup.can_flags(can_state), foreign_frames, len(times), self._torque_valid)
-        top = answer >> CK.SHIFT
-        if top & CK.PYTHON:
+        answer = kernel.run(t, dt, CAN_FLAGS.get(can_state, 0), foreign_frames, len(times), self._torque_valid)
+        top = answer >> _SHIFT
+        if top & _PYTHON:
             inputs = reader.read(t, dt, can_state, foreign_frames, 0, requests)
             return self(inputs), inputs
         live = reader.live.at(t, dt)
-        d = sup.decide(answer & ((1 << CK.SHIFT) - 1), t, kernel.valid, foreign_frames)
-        if top & CK.CONTINUE:
+        d = sup.decide(answer & _LOW, t, kernel.valid, foreign_frames)
+        if top & _CONTINUE:
             m = live.m
             health = live.health
             measured = (m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr) \
                 if health.is_valid("Actuator_Status") else None
             return self._act(t, dt, d, m, kernel.finite, kernel.ax, kernel.ay, measured, live), live
-        return self._done(t, d, top // CK.LAW, self._kernel.torque(), live), live
+        return self._done(t, d, top // _LAW, self._kernel.torque(), live), live
 
     def _bind(self, reader: InputReader):
         """The cycle kernel over ``reader``'s receive states and this step's arrays
