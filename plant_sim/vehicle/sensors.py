@@ -98,24 +98,62 @@ def _truth(x, aux, p, steer, steer_rate, throttle, brake, y):
     y[16] = abs(speed)
 
 
+# The sensor model's state, one float64 array of N_CHANNELS columns (one array
+# argument to the compiled sample: a numba call costs ~55 ns per array
+# argument, more than the sample's arithmetic). Rows:
+R_BIAS, R_NOISE, R_ALPHA, R_DELAY = 0, 1, 2, 3   # per channel: constant bias, noise std, filter gain, delay [samples]
+R_FILTERED, R_TRUTH, R_OUT = 4, 5, 6             # the filters' states, the truth, the sample returned
+R_SCALARS = 7                                    # the scalars below (integers held as floats)
+R_BUFFER = 8                                     # then the delay ring (depth rows), then the noise block
+S_DT, S_DEPTH, S_HEAD, S_K, S_PREV_STEER, S_STARTED = range(6)
+
+
 @njit(cache=True, error_model="numpy")
-def _sample(x, aux, p, steer, steer_rate, throttle, brake, y, draw, bias, noise, alpha, filtered, buffer, head,
-            delay, out):
-    """One sample: the truth from the plant's state into ``y``, then through the
-    sensors (``_update``) into ``out``; one compiled call a control period."""
-    _truth(x, aux, p, steer, steer_rate, throttle, brake, y)
-    _update(y, draw, bias, noise, alpha, filtered, buffer, head, delay, out)
+def _sample(x, aux, p, steer, throttle, brake, m):
+    """One sample into ``m[R_OUT]``: the steering rate by difference, the truth
+    from the plant's state, then bias, noise (the next row of the noise block),
+    filter and delay; the first sample starts the filters and delays settled.
+    True when it took the noise block's last row (the caller refills the block;
+    the next sample takes its first row)."""
+    s = m[R_SCALARS]
+    dt, depth = s[S_DT], int(s[S_DEPTH])
+    started = s[S_STARTED] != 0.0
+    rate = (steer - s[S_PREV_STEER]) / dt if started else 0.0
+    s[S_PREV_STEER] = steer
+    y, filtered, buffer = m[R_TRUTH], m[R_FILTERED], m[R_BUFFER:R_BUFFER + depth]
+    _truth(x, aux, p, steer, rate, throttle, brake, y)
+    if not started:
+        s[S_STARTED] = 1.0
+        for k in range(y.shape[0]):
+            filtered[k] = y[k] + m[R_BIAS, k]
+            buffer[:, k] = filtered[k]
+    head = int(s[S_HEAD]) + 1
+    if head == depth:
+        head = 0
+    s[S_HEAD] = head
+    draws = m[R_BUFFER + depth:]
+    row = int(s[S_K])
+    _update(y, draws[row], m[R_BIAS], m[R_NOISE], m[R_ALPHA], filtered, buffer, head, m[R_DELAY], m[R_OUT])
+    row += 1
+    if row == draws.shape[0]:
+        row = 0
+    s[S_K] = row
+    return row == 0
 
 
 @njit(cache=True, error_model="numpy")
 def _update(y, draw, bias, noise, alpha, filtered, buffer, head, delay, out):
+    """Truth ``y`` + bias + noise * ``draw``, filtered, written at the ring's row
+    ``head`` and read back ``delay`` samples earlier into ``out``. The ring index
+    wraps by a compare, not ``%``: 21 integer divisions were 70 % of the sample."""
     n = y.shape[0]
     depth = buffer.shape[0]
     for k in range(n):
         v = y[k] + bias[k] + noise[k] * draw[k]
         filtered[k] += alpha[k] * (v - filtered[k])
         buffer[head, k] = filtered[k]
-        out[k] = buffer[(head - delay[k]) % depth, k]
+        back = head - int(delay[k])         # the ring's row delay[k] samples back (0 <= delay < depth)
+        out[k] = buffer[back + depth if back < 0 else back, k]
 
 
 class SensorModel:
@@ -155,23 +193,22 @@ class SensorModel:
             bias[:] = 0.0
             delay[:] = 0.0
             cutoff[:] = np.inf
-        self.noise, self.bias = noise, bias
-        self.alpha = np.where(np.isinf(cutoff), 1.0, 1.0 - np.exp(-2 * np.pi * cutoff * dt))
-        self.delay = np.round(delay / dt).astype(np.int64)
-        self.buffer = np.zeros((int(self.delay.max()) + 1, n))
-        self.head = 0
-        self.filtered = None
-        self._truth = np.zeros(n)
-        self._out = np.zeros(n)
-        self._draws = self._rng.standard_normal((self._BLOCK, n))
-        self._k = 0
-        self._prev_steer = None
+        steps = np.round(delay / dt)
+        depth = int(steps.max()) + 1
+        m = np.zeros((R_BUFFER + depth + self._BLOCK, n))
+        m[R_BIAS], m[R_NOISE], m[R_DELAY] = bias, noise, steps
+        m[R_ALPHA] = np.where(np.isinf(cutoff), 1.0, 1.0 - np.exp(-2 * np.pi * cutoff * dt))
+        m[R_SCALARS, S_DT], m[R_SCALARS, S_DEPTH] = dt, depth
+        self._m = m
+        self.bias = m[R_BIAS]           # the constant biases this seed drew (campaign summaries report them)
+        self._out = m[R_OUT]
+        self._draws = m[R_BUFFER + depth:]
+        self._rng.standard_normal(out=self._draws)
 
     def load(self, plant) -> None:
         """Load the compiled sample for ``plant``'s arrays before a timed run
         (``plant_sim.compiled.load``)."""
-        load(_sample, plant.x, plant.aux, plant.p, 0.0, 0.0, 0.0, 0.0, self._truth, self._draws[0], self.bias,
-             self.noise, self.alpha, self._truth, self.buffer, 0, self.delay, self._out)
+        load(_sample, plant.x, plant.aux, plant.p, 0.0, 0.0, 0.0, self._m)
 
     def sample(self, plant, steer: float, throttle: float, brake: float) -> Measurements:
         """One sample of every sensor."""
@@ -181,17 +218,6 @@ class SensorModel:
         """``sample`` as the float64 array of the Measurements fields (the same
         array each call, overwritten by the next: a controller reading vectors,
         ``BatchController.update_vector``, takes it without a copy)."""
-        rate = 0.0 if self._prev_steer is None else (steer - self._prev_steer) / self.dt
-        self._prev_steer = steer
-        if self.filtered is None:               # start the filters and delays settled
-            _truth(plant.x, plant.aux, plant.p, steer, rate, throttle, brake, self._truth)
-            self.filtered = self._truth + self.bias
-            self.buffer[:] = self.filtered
-        if self._k == self._BLOCK:
-            self._draws = self._rng.standard_normal((self._BLOCK, N_CHANNELS))
-            self._k = 0
-        self.head = (self.head + 1) % self.buffer.shape[0]
-        _sample(plant.x, plant.aux, plant.p, steer, rate, throttle, brake, self._truth, self._draws[self._k],
-                self.bias, self.noise, self.alpha, self.filtered, self.buffer, self.head, self.delay, self._out)
-        self._k += 1
+        if _sample(plant.x, plant.aux, plant.p, steer, throttle, brake, self._m):
+            self._rng.standard_normal(out=self._draws)     # the next block, in place: the draws' order is kept
         return self._out
