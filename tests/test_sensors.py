@@ -72,3 +72,37 @@ def test_measurements_lag_the_truth(pals):
         assert _lag_samples(x, y) == pytest.approx(expected, abs=1.0), field
     steer = np.array([m.steering_wheel_angle for _, m in runs[True]])
     assert np.mean(steer[-200:]) == pytest.approx(math.radians(20), abs=math.radians(0.02))
+
+
+def test_sample_is_the_reference_chain_across_noise_blocks(pals):
+    """Each sample is truth + bias + noise * the next standard normal of the
+    seed's one stream (after the bias draws), filtered and delayed, written out
+    here in plain numpy over more than two noise blocks (the block refills) with
+    a moving steering wheel and plant; equal to the last bit."""
+    from plant_sim.vehicle import sensors as S
+
+    dt, seed, n = 2e-3, 11, 2 * S.SensorModel._BLOCK + 50
+    plant = Plant(pals, speed=15.0)
+    model = S.SensorModel(pals.sensors, dt, seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(np.count_nonzero(model.bias)):    # normal(0, b) takes one standard normal
+        rng.standard_normal()
+    draws = rng.standard_normal((n, S.N_CHANNELS))
+    m = model._m
+    bias, noise, alpha, delay = m[S.R_BIAS].copy(), m[S.R_NOISE].copy(), m[S.R_ALPHA].copy(), m[S.R_DELAY].astype(int)
+    depth = int(delay.max()) + 1
+    y, ring, filtered, prev = np.zeros(S.N_CHANNELS), None, None, None
+    for k in range(n):
+        steer, throttle = 0.2 * math.sin(0.01 * k), 0.3 if k % 40 < 20 else 0.0
+        plant.set_inputs(steer, throttle, 0.0, (20.0, -20.0, 10.0, -10.0))
+        rate = 0.0 if prev is None else (steer - prev) / dt
+        prev = steer
+        S._truth(plant.x, plant.aux, plant.p, steer, rate, throttle, 0.0, y)
+        if filtered is None:
+            filtered = y + bias
+            ring = np.tile(filtered, (depth, 1))
+        filtered += alpha * (y + bias + noise * draws[k] - filtered)
+        ring[k % depth] = filtered
+        expected = ring[(k - delay) % depth, np.arange(S.N_CHANNELS)]
+        assert np.array_equal(model.sample_vector(plant, steer, throttle, 0.0), expected), k
+        plant.step(2)
