@@ -146,7 +146,7 @@ class BatchController:
                     self.reader.rx.on_values(spec.name, self._actuator_health(t), t, quantise=True)
         dt = self.step.period if self._t_prev is None else t - self._t_prev
         self._t_prev = t
-        return self.step.cycle(self.reader, t, dt, can_state, 0, overruns, requests)[0].torque
+        return self.step.cycle(self.reader, t, dt, can_state, 0, overruns, requests).torque
 
     def _bind_sample(self, v: np.ndarray) -> None:
         """Read the sensor values from ``v`` from now on (offer_due's sample vector)."""

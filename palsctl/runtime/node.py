@@ -80,7 +80,9 @@ class ControlNode:
         the loop skipped before it; ``requests``: ((mode, source), ...) from the
         loop's other channels (zenoh)."""
         t0 = time.perf_counter_ns()
-        out, inputs = self.step.cycle(self.reader, t, dt, self.port.can.state, self.port.foreign, overruns, requests)
+        step = self.step
+        out = step.cycle(self.reader, t, dt, self.port.can.state, self.port.foreign, overruns, requests)
+        inputs = step.inputs
         self.port.send("Rocker_Torque_Cmd", out.torque)       # the contract's corner order: the signals' order
         status = self.records.status_due(t, out.decision)
         if status is not None:

@@ -401,19 +401,19 @@ class ControlStep:
         return self.inputs.health if self.inputs is not None else None
 
     def cycle(self, reader: InputReader, t: float, dt: float, can_state: str = "error-active",
-              foreign_frames: int = 0, overruns: int = 0, requests: tuple = ()) -> tuple:
+              foreign_frames: int = 0, overruns: int = 0, requests: tuple = ()) -> StepOutput:
         """One cycle on ``reader``'s receive states at ``t`` [s], ``dt`` [s] after
         the previous one (the other arguments as ``InputReader.read``'s): the
         cycle kernel (``cycle_kernel``) where nothing needs Python before the
-        supervisor, else ``self(reader.read(...))``. Returns (StepOutput, the
-        cycle's inputs: a ``StepInputs``, or the reader's ``LiveInputs`` view)."""
+        supervisor, else ``self(reader.read(...))``; the cycle's inputs are then
+        ``inputs`` (a ``StepInputs``, or the reader's ``LiveInputs`` view)."""
         kernel = self._cycle if self._cycle_reader is reader and self._cycle_est is self.estimator \
             else self._bind(reader)
         if overruns:
             self._note_overruns(t, overruns)
         if requests or kernel is None:
             inputs = reader.read(t, dt, can_state, foreign_frames, 0, requests)
-            return self(inputs), inputs
+            return self(inputs)
         times = self._overrun_times
         if times:
             while times and times[0] < t - 1.0:
@@ -424,7 +424,7 @@ class ControlStep:
         top = answer >> _SHIFT
         if top & _PYTHON:
             inputs = reader.read(t, dt, can_state, foreign_frames, 0, requests)
-            return self(inputs), inputs
+            return self(inputs)
         live = reader.live.at(t, dt)
         d = sup.decide(answer & _LOW, t, kernel.valid, foreign_frames)
         if top & _CONTINUE:
@@ -432,8 +432,8 @@ class ControlStep:
             health = live.health
             measured = (m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr) \
                 if health.is_valid("Actuator_Status") else None
-            return self._act(t, dt, d, m, kernel.finite, kernel.ax, kernel.ay, measured, live), live
-        return self._done(t, d, top // _LAW, self._kernel.torque(), live), live
+            return self._act(t, dt, d, m, kernel.finite, kernel.ax, kernel.ay, measured, live)
+        return self._done(t, d, top // _LAW, self._kernel.torque(), live)
 
     def _bind(self, reader: InputReader):
         """The cycle kernel over ``reader``'s receive states and this step's arrays
