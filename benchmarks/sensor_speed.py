@@ -26,6 +26,7 @@ import time
 import numpy as np
 from numba import njit
 
+from palsctl.config import default_period
 from plant_sim.vehicle.params import load_vehicle
 from plant_sim.vehicle.plant import PLANT_DT, Plant
 from plant_sim.vehicle.sensors import N_CHANNELS, SensorModel
@@ -43,7 +44,7 @@ def main() -> None:
     ap.add_argument("--calls", type=int, default=4000)
     args = ap.parse_args()
     plant = Plant(load_vehicle("pals"), PLANT_DT, "pmsm", speed=20.0)
-    sensors = SensorModel(plant.vehicle.sensors, 0.002, 0)
+    sensors = SensorModel(plant.vehicle.sensors, default_period(), 0)
     sensors.load(plant)
     sensors.sample_vector(plant, 0.1, 0.0, 0.0)
     state = np.zeros((SensorModel._BLOCK + 30, N_CHANNELS))
