@@ -12,8 +12,9 @@ daemon runs the shipped safety settings in FF_PID with the Kalman source.
 Reports the plant's late ticks, the daemon's overruns, the command latency --
 from the plant sending a sensor set to receiving the first torque command after
 it -- p50/p99/max, and the supervisor as the plant sees it on
-``Controller_Status``: SAFE transitions per minute and the share of the time
-ACTIVE (after the first ACTIVE); why it left its rung (its journal), and for
+``Controller_Status``: SAFE transitions per minute and the shares of the time
+(after the first ACTIVE) ACTIVE, a rung commanding torque, the requested rung
+(FF_PID, ACTIVE or DEGRADED) commanding it; why it left its rung (its journal), and for
 each SAFE entry the plant's own longest silence in the 100 ms before it
 against the stale timeout (a sender that did not run, not a controller that
 was late), with the hypervisor's steal time over the run (/proc/stat).
@@ -52,12 +53,20 @@ d = subprocess.Popen([palsctl, "run", "--config", str(cfg)], stderr=subprocess.P
                      preexec_fn=cyclictest.normal_child)
 cyc = cyclictest.start(seconds, round(1e6 * default_period()), priority=50 if fifo else None)   # the daemon's
 done = False
-sent, lat, late, states = [None], [], [0], []      # states: (monotonic time, supervisor state) per Controller_Status
+sent, lat, late, states = [None], [], [0], []      # states: (monotonic time, state, mode) per Controller_Status
 set_times = []                                     # monotonic time of each sensor set the plant sent
 def cpu_times():                                   # /proc/stat's cpu line: (steal, all) [jiffies]
     f = [int(x) for x in open("/proc/stat").readline().split()[1:]]
     return f[7], sum(f[:8])
 cpu0 = cpu_times()
+import gc
+gc_ms = []                                         # the plant process's own garbage collections [ms]
+def gc_watch(phase, info, _t=[0.0]):
+    if phase == "start":
+        _t[0] = time.perf_counter()
+    else:
+        gc_ms.append((time.perf_counter() - _t[0]) * 1e3)
+gc.callbacks.append(gc_watch)
 try:                                               # whatever fails, no burner or daemon outlives the probe
     time.sleep(2.0)
     bus = make_bus(BusConfig("udp_multicast", "239.74.163.2"))
@@ -82,7 +91,8 @@ try:                                               # whatever fails, no burner o
         if fid == cmd_id and sent[0] is not None:
             lat.append(time.monotonic() - sent[0]); sent[0] = None
         if fid == status_id and node.rx.values("Controller_Status") is not None:
-            states.append((time.monotonic(), int(node.rx.values("Controller_Status")["State"])))
+            v = node.rx.values("Controller_Status")
+            states.append((time.monotonic(), int(v["State"]), int(v["Mode"])))
         return res
     node.rx.on_frame = on_frame
     node._poll = poll
@@ -99,17 +109,19 @@ finally:
 _, err = d.communicate(timeout=20)
 cpu1 = cpu_times()
 ACTIVE, DEGRADED, SAFE = 1, 2, 3
-first = next((i for i, (_, s) in enumerate(states) if s == ACTIVE), None)
+FF_PID = node.contract.mode_values["FF_PID"]      # the requested mode (the config above)
+first = next((i for i, (_, s, _) in enumerate(states) if s == ACTIVE), None)
 run = states[first:] if first is not None else []
 span = run[-1][0] - run[0][0] if len(run) > 1 else 0.0
 active = sum(b[0] - a[0] for a, b in zip(run, run[1:]) if a[1] == ACTIVE)
 running = sum(b[0] - a[0] for a, b in zip(run, run[1:]) if a[1] in (ACTIVE, DEGRADED))   # a rung commands torque
+requested = sum(b[0] - a[0] for a, b in zip(run, run[1:]) if a[1] in (ACTIVE, DEGRADED) and a[2] == FF_PID)
 safe_entries = sum(1 for a, b in zip(run, run[1:]) if b[1] == SAFE and a[1] != SAFE)
 over = re.search(r"(\d+) overruns", err)
 out = {"latency_us": [float(x) for x in np.percentile(np.array(lat) * 1e6, [50, 99, 100])],
        "commands": len(lat), "plant_late_ticks": late[0], "daemon_overruns": int(over.group(1)) if over else None,
        "status_frames": len(states), "span_s": span, "active_share": active / span if span else None,
-       "running_share": running / span if span else None,
+       "running_share": running / span if span else None, "requested_share": requested / span if span else None,
        "safe_per_min": safe_entries / span * 60.0 if span else None}
 # why the daemon left its rung: its journal's state changes into SAFE / DEGRADED, reasons counted
 why = {}
@@ -120,7 +132,7 @@ for line in err.splitlines():
         why[f"{m.group(1)}: {reason}"] = why.get(f"{m.group(1)}: {reason}", 0) + 1
 out["left_rung"] = sorted(why.items(), key=lambda kv: -kv[1])[:8]
 # each SAFE entry against the plant's own silence just before it (the 100 ms before the Controller_Status
-# frame that first said SAFE): a sensor set missing for longer than the stale timeout is the sender
+# frame that first said SAFE, and up to it): a sensor set missing for longer than the stale timeout is the sender
 # (and whatever stalled it) going quiet, not the controller; and the hypervisor's steal time over the run
 sets = np.array(set_times)
 gaps = []
@@ -128,11 +140,12 @@ for a, b in zip(run, run[1:]):
     if b[1] == SAFE and a[1] != SAFE:
         w = sets[(sets > b[0] - 0.1) & (sets <= b[0])]
         before = sets[sets <= b[0] - 0.1]
-        w = np.concatenate([before[-1:], w])
+        w = np.concatenate([before[-1:], w, [b[0]]])      # (to the report itself: a silence still going on)
         gaps.append(float(np.diff(w).max() * 1e3) if len(w) > 1 else None)
 out["safe_plant_gap_ms"] = gaps
 out["stale_timeout_ms"] = float(sys.argv[6])
 out["steal_share"] = (cpu1[0] - cpu0[0]) / max(cpu1[1] - cpu0[1], 1)
+out["plant_gc_ms"] = [len(gc_ms), max(gc_ms, default=0.0), sum(g > 5.0 for g in gc_ms)]
 if cyc is not None:
     text = cyc.communicate(timeout=seconds + 60)[0]
     vals = cyclictest.latencies_us(text)
@@ -181,7 +194,8 @@ def main() -> None:
     else:
         print(f"supervisor over {v['span_s']:.0f} s after the first ACTIVE: {v['safe_per_min']:.1f} SAFE transitions "
               f"per minute, ACTIVE {100 * v['active_share']:.1f} % of the time, a rung commanding torque "
-              f"(ACTIVE or DEGRADED) {100 * v['running_share']:.1f} %")
+              f"(ACTIVE or DEGRADED) {100 * v['running_share']:.1f} %, the requested one (FF_PID) "
+              f"{100 * v['requested_share']:.1f} %")
     if v.get("cyclictest_us"):
         print(f"cyclictest at the same time, same period: p50 {v['cyclictest_us'][0]:.0f} us, "
               f"p99 {v['cyclictest_us'][1]:.0f} us, max {v['cyclictest_us'][2]} us")
@@ -194,6 +208,8 @@ def main() -> None:
               f"({v['stale_timeout_ms']:.0f} ms): {quiet} of {len(gaps)}; the plant's longest silence in the "
               f"100 ms before each: {', '.join(f'{g:.1f}' for g in gaps)} ms")
     print(f"hypervisor steal time over the run (/proc/stat): {100 * v['steal_share']:.1f} % of all CPU time")
+    n, longest, slow = v["plant_gc_ms"]
+    print(f"the plant process's garbage collections: {n}, longest {longest:.1f} ms, {slow} over 5 ms")
 
 
 if __name__ == "__main__":
