@@ -56,7 +56,28 @@ class InputModelFacts:
         return np.array([float(getattr(self, name)) for name in PARAMS])
 
 
-class DriverInputModel:
+class VectorInputs:
+    """An estimator's two entries over a kernel binding (``_kernel``: ``bind``,
+    ``load``; ``_own``: its own input vector; ``_v``: the vector bound):
+    ``update_inputs(v, t)`` over the cycle's input vector, and ``update(m, t)``
+    over the fields of ``m`` (any object with the ControllerInputs fields),
+    loaded into ``_own``."""
+
+    def _read(self, v: np.ndarray) -> None:
+        """Bind ``v`` to the kernel (checked once: the kernels read it without bounds checks)."""
+        if v is not self._v:
+            check_vector(v)
+            self._kernel.bind(v)
+            self._v = v
+
+    def update(self, m, t: float) -> tuple[float, float]:
+        """``update_inputs`` over the fields of ``m``."""
+        self._read(self._own)
+        self._kernel.load(m)
+        return self.update_inputs(self._own, t)
+
+
+class DriverInputModel(VectorInputs):
     """Stateful (the lag): give each controller its own with ``fresh()``."""
 
     healthy = True            # open loop: nothing to check it against
@@ -88,17 +109,5 @@ class DriverInputModel:
         """One cycle at ``t`` [s] over the input vector ``v`` (float64, FIELDS
         order, SI; bound to the kernel on first use, so hand the same array
         every cycle): (ax, ay) [m/s^2]."""
-        if v is not self._v:
-            check_vector(v)
-            self._kernel.bind(v)
-            self._v = v
-        return self._kernel.update(t)
-
-    def update(self, m, t: float) -> tuple[float, float]:
-        """``update_inputs`` over the fields of ``m`` (any object with the ControllerInputs fields)."""
-        own = self._own
-        if self._v is not own:
-            self._kernel.bind(own)
-            self._v = own
-        self._kernel.load(m)
+        self._read(v)
         return self._kernel.update(t)

@@ -71,8 +71,8 @@ import numpy as np
 
 from ..compiled import compiled as compile_kernel
 from ..control import input_kernel
-from ..control.input_model import DriverInputModel
-from ..control.input_layout import N_VECTOR, check_vector
+from ..control.input_model import DriverInputModel, VectorInputs
+from ..control.input_layout import N_VECTOR
 from . import kalman_kernel
 from .facts import EstimatorFacts
 from .kalman_layout import (AF, AR, AX, AXM, AYM, BAX, DR, DX, DY, N, NO, NP, NS, NU, NZ, O_AX, O_AY, P_A, P_B,
@@ -89,7 +89,7 @@ HELPERS = (input_kernel.imu_ax, input_kernel.imu_ay, input_kernel.longitudinal, 
            kalman_kernel.reset)
 
 
-class AccelerationKF:
+class AccelerationKF(VectorInputs):
     def __init__(self, facts: EstimatorFacts, inputs: DriverInputModel, dt: float | None = None,
                  nis_limit: float = 200.0, nis_window: float = 0.2, settle_time: float = 0.2,
                  compiled: bool = False):
@@ -184,25 +184,13 @@ class AccelerationKF:
         reported through ``healthy``, not warnings). Compiled, the kernel's
         arithmetic is C's (nothing warns); interpreted, numpy's scalar
         warnings are silenced."""
-        if v is not self._v:
-            check_vector(v)
-            self._kernel.bind(v)
-            self._v = v
+        self._read(v)
         if self._interpreted:
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 ax, ay, _ = self._run(t)
         else:
             ax, ay, _ = self._run(t)
         return ax, ay
-
-    def update(self, m, t: float) -> tuple[float, float]:
-        """``update_inputs`` over the fields of ``m`` (any object with the ControllerInputs fields)."""
-        own = self._own
-        if self._v is not own:
-            self._kernel.bind(own)
-            self._v = own
-        self._kernel.load(m)
-        return self.update_inputs(own, t)
 
 
 def from_calibration(cal, dt: float | None = None, compiled: bool = False) -> AccelerationKF:
