@@ -6,7 +6,10 @@ The daemon_speed scenario (FF_PID, Kalman source, a scripted peer on python-can'
 virtual bus, lockstep): per cycle, the medians of
 * drain: ``ControlNode.drain`` (python-can recv, the port's filter, E2E, decode,
   range and plausibility checks into the receive states),
-* read: ``InputReader.read`` (health, SI inputs, corner faults, mode requests),
+* read: ``InputReader.read`` (health, SI inputs, corner faults, mode requests);
+  on a tree with the cycle kernel (``ControlStep.cycle``) the receive states'
+  health and inputs are read inside it and ``read`` runs only on a Python-path
+  cycle (a mode request): 0 here, the step's share is benchmarks/step_speed.py's,
 * send: ``BusPort.send`` of Rocker_Torque_Cmd every cycle and Controller_Status
   when due (encode, E2E, can.Message, python-can send),
 and inside them python-can's own ``bus.recv`` / ``bus.send`` (timed by a wrapper

@@ -9,10 +9,11 @@ built in place; a baseline's worktree under /tmp, as daemon_speed.py builds
 it), legs interleaved over the rounds. The cycle is tests/test_steady_cycle.py's
 (FF_PID, the Kalman source, every input message each cycle, ACTIVE after the
 ramp; the receive states fed decoded values, as the batch does). Per cycle: the
-whole ``ControlStep.__call__``, its part after ``Supervisor.step`` returned,
-and the call without the estimator's (``AccelerationKF.update``) and the
-supervisor's calls in it: the step's own glue, laws and gate (wrappers note
-the times; both trees pay them).
+whole step the driver calls (``ControlStep.cycle`` on a tree with the cycle
+kernel, else ``ControlStep.__call__``); on a tree without it also the part
+after ``Supervisor.step`` returned, and the call without the estimator's
+(``AccelerationKF.update``) and the supervisor's calls in it: the step's own
+glue, laws and gate (wrappers note the times; both trees pay them).
 
 Measured (issue 19, the orchestration after the supervisor into one
 ``law_kernel.step`` call; --baseline 20498a3, the tree before it, --rounds 5
@@ -60,7 +61,9 @@ def leg(cycles: int) -> dict:
                 rows.append(dict(row))
             return out
         setattr(cls, name, call)
-    wrap(ControlStep, "__call__", "call", True, True)
+    # the step the steady-cycle driver calls: ControlStep.cycle where the tree has the cycle kernel (the
+    # supervisor and the estimator then run inside it, in C: their parts are not told apart), else __call__
+    wrap(ControlStep, "cycle" if hasattr(ControlStep, "cycle") else "__call__", "call", True, True)
     wrap(Supervisor, "step", "sup", False, False)
     wrap(AccelerationKF, "update", "est", False, False)
     cycle = test_steady_cycle._driver()
@@ -70,10 +73,12 @@ def leg(cycles: int) -> dict:
     assert out.decision.state.name == "ACTIVE" and out.decision.mode == "FF_PID", out.decision
     us = {"whole": [], "after": [], "glue": []}
     for r in rows[warm:]:
-        (c0, c1), (s0, s1), (e0, e1) = r["call"], r["sup"], r.get("est", (0, 0))
+        c0, c1 = r["call"]
         us["whole"].append((c1 - c0) / 1000)
-        us["after"].append((c1 - s1) / 1000)
-        us["glue"].append((c1 - c0 - (s1 - s0) - (e1 - e0)) / 1000)
+        if "sup" in r:                      # the Python path: the supervisor's and the estimator's calls apart
+            (s0, s1), (e0, e1) = r["sup"], r.get("est", (0, 0))
+            us["after"].append((c1 - s1) / 1000)
+            us["glue"].append((c1 - c0 - (s1 - s0) - (e1 - e0)) / 1000)
     return us
 
 
@@ -108,10 +113,15 @@ def main() -> None:
             for k in r:
                 got[name][k] += r[k]
     for name, r in got.items():
-        print(f"  {name:16s} ControlStep call median {np.median(r['whole']):6.2f} us (p99 "
-              f"{np.percentile(r['whole'], 99):6.2f}) | after the supervisor {np.median(r['after']):5.2f} us "
-              f"(p99 {np.percentile(r['after'], 99):5.2f}) | all but the estimator and the supervisor "
-              f"{np.median(r['glue']):5.2f} us (p99 {np.percentile(r['glue'], 99):5.2f}), {len(r['whole'])} cycles")
+        line = (f"  {name:16s} ControlStep call median {np.median(r['whole']):6.2f} us (p99 "
+                f"{np.percentile(r['whole'], 99):6.2f}), {len(r['whole'])} cycles")
+        if len(r["after"]) == len(r["whole"]):
+            line += (f" | after the supervisor {np.median(r['after']):5.2f} us (p99 {np.percentile(r['after'], 99):5.2f})"
+                     f" | all but the estimator and the supervisor {np.median(r['glue']):5.2f} us "
+                     f"(p99 {np.percentile(r['glue'], 99):5.2f})")
+        else:
+            line += " | the supervisor and the estimator inside the cycle kernel (not told apart)"
+        print(line)
     print(f"load: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
 
 

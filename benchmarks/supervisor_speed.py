@@ -5,7 +5,9 @@
 
 0. inside the daemon's cycle (daemon_speed.py's: FF_PID, the Kalman source, a
    steady left turn on the scripted peer's bus), ``Supervisor.step`` timed by
-   a wrapper, the node running the old supervisor ("before") or the new;
+   a wrapper, the node running the old supervisor ("before") or the new, its
+   step on the Python path (the cycle kernel runs the supervisor inside it,
+   where no wrapper sees it: benchmarks/step_speed.py times the whole);
 then two recorded input sequences, replayed through both supervisors:
 1. the daemon's steady cycle (daemon_speed.py's: FF_PID, the Kalman source, a
    steady left turn on the scripted peer's bus, every message healthy): the
@@ -32,6 +34,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 
@@ -47,7 +50,14 @@ from palsctl.bus.receive import Receiver, RxLimits  # noqa: E402
 from palsctl.config import Config, parse  # noqa: E402
 from palsctl.contract import contract  # noqa: E402
 from palsctl.control.feedforward import default_calibration_path, load_calibration  # noqa: E402
+from palsctl.runtime.step import ControlStep  # noqa: E402
 from palsctl.telemetry.sink import QueueSink  # noqa: E402
+
+
+def python_path():
+    """The node's step on its Python path (``InputReader.read`` + ``ControlStep.__call__``), where
+    ``Supervisor.step`` is a call of its own: the daemon's cycle kernel runs the supervisor inside it."""
+    return mock.patch.object(ControlStep, "_bind", lambda self, reader: None)
 
 
 def lockstep(node, plant, m, a, b, sink, cycles: int, period: float) -> None:
@@ -91,7 +101,8 @@ def steady(cycles: int) -> list:
         real_note(torque)
 
     sup.step, sup.corners.note_command = step, note
-    lockstep(node, plant, m, a, b, sink, cycles, cfg.loop.period)
+    with python_path():
+        lockstep(node, plant, m, a, b, sink, cycles, cfg.loop.period)
     return [("step", kw, cmd) for kw, cmd in calls]
 
 
@@ -120,7 +131,8 @@ def live(module, cycles: int, channel: str) -> float:
         return d
 
     sup.step = step
-    lockstep(node, plant, m, a, b, sink, cycles, cfg.loop.period)
+    with python_path():
+        lockstep(node, plant, m, a, b, sink, cycles, cfg.loop.period)
     return float(np.median(np.array(times[cycles // 10:]) / 1000))
 
 

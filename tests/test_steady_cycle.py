@@ -1,5 +1,6 @@
 """The steady cycle allocates nothing that stays (issue 19 item 5): after a
-warm-up, 3000 cycles of the daemon's step (FF_PID, the Kalman source, every
+warm-up, 3000 cycles of the daemon's step (``ControlStep.cycle``: the cycle
+kernel and the Python around it; FF_PID, the Kalman source, every
 input message each cycle, measured torques moving) leave the interpreter's
 count of allocated blocks where it was; and the daemon's loop freezes the
 garbage collector after start-up, so what start-up allocated is never scanned
@@ -44,7 +45,7 @@ def _driver(mode="FF_PID"):
         values["Actuator_Health"] = health
         for spec in send:
             reader.rx.on_values(spec.name, C.codec.quantise_spec(spec, values[spec.name]), t)
-        return step(reader.read(t, cfg.loop.period))
+        return step.cycle(reader, t, cfg.loop.period)      # the daemon's and the batch's entry: the cycle kernel
     return cycle
 
 

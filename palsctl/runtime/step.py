@@ -437,10 +437,12 @@ class ControlStep:
 
     def _bind(self, reader: InputReader):
         """The cycle kernel over ``reader``'s receive states and this step's arrays
-        (None where the estimator is not one the kernel knows)."""
+        (None where the estimator or the supervisor is not one the kernel knows)."""
         est = self.estimator
         kf = dm = None
-        if est is None:
+        if type(self.supervisor) is not Supervisor:     # a stand-in (the tests' and benchmarks' oracles)
+            kind = None
+        elif est is None:
             kind = CK.EST_NONE
         elif isinstance(est, AccelerationKF):
             kind, kf = CK.EST_KALMAN, est._kernel
