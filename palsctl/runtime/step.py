@@ -32,6 +32,15 @@ daemon's loop (through ``node.ControlNode``) and the batch simulator (through
 ``batch.BatchController``) call the same step with the same configuration, so
 a study's figure is the shipped daemon's figure.
 
+Both call it as ``step.cycle(reader, t, dt, ...)``: the steady cycle is then
+one call of the cycle kernel (``runtime.cycle_kernel``: the receive states'
+health and input vector, the estimator, the supervisor, the law and the gate
+over the same arrays), and ``read`` + ``step(inputs)`` -- the Python path --
+run only the cycles the kernel hands back (a mode request) or cannot run (an
+estimator or a supervisor it does not know: the tests' stand-ins). The two
+paths share every array; tests/test_cycle_kernel.py holds them equal bit for
+bit.
+
 Everything after the supervisor -- the crossfade's start and progress, the
 handover, the law's ``dt``, the running law over the input vector, the fade,
 the gate and its saturation flags back to the PID -- is one call of
