@@ -594,13 +594,18 @@ class Supervisor:
         messages' validity and range errors, the error totals. Returns the last
         cycle's Decision itself when nothing in it changed."""
         self.plan(health.names)
-        flags = CAN_FLAGS.get(can_state, 0)
-        if self._rejected:
-            flags |= L.IN_REJECTED
-            self._rejected = False
+        flags = CAN_FLAGS.get(can_state, 0) | self.rejected_flag()
         r = self._step(health._summary, t, dt, foreign_frames, overruns_last_s, actuator_faults, inputs_valid,
                        estimator_ok, torque_valid, flags, corner_faults, measured if measured_new else None)
         return self.decide(r, t, inputs_valid, foreign_frames)
+
+    def rejected_flag(self) -> int:
+        """The kernel's IN_REJECTED bit if a mode request was refused since the
+        last cycle (taken: the next cycle's is 0 again)."""
+        if not self._rejected:
+            return 0
+        self._rejected = False
+        return L.IN_REJECTED
 
     def plan(self, names: tuple) -> None:
         """Plan the kernel's reading of health reports of ``names`` (a receiver's

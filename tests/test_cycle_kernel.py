@@ -6,9 +6,8 @@ random input sequences of tests/test_step_compiled.py -- stale and absurd
 inputs, stalls, overruns, CAN error states, mode requests (some refused),
 corner reports and open, derated or stuck drives -- the torques are the same
 bit for bit, and so are the states, rungs, fault bits and events, cycle by
-cycle. Also: the kernel does run the steady cycles (not the Python path
-throughout), and it hands back a cycle with a mode request on the bus before
-it changes anything."""
+cycle. Also: the kernel runs every cycle (not the Python path throughout),
+mode requests from the loop and from the bus included."""
 
 from __future__ import annotations
 
@@ -42,18 +41,16 @@ def test_the_cycle_kernel_is_the_python_path(script):
         assert got[key] == ref[key], next((k, a, b) for k, (a, b) in enumerate(zip(got[key], ref[key])) if a != b)
 
 
-def test_the_kernel_runs_the_steady_cycles_and_hands_back_the_rest():
-    """Counted on a fishhook window with one mode request from the loop: every
-    cycle but the request's (and the few where a corner or the INIT window need
-    Python) answered in the kernel; a cycle whose answer asks for the Python
-    path changes nothing the Python path then does again."""
+def test_the_kernel_runs_every_cycle_mode_requests_included():
+    """Counted on a fishhook window with one mode request from the loop and,
+    later, a Controller_Mode_Request frame and one out of range: every cycle is
+    the kernel's, none handed back (no corner lost), and the requests took
+    effect in it (the mode, the refusal's event)."""
     cycles, measured = build({"mode": "FF_PID", "n": 300, "start": 100, "seed": 1, "drive": ("healthy", 0, 0, 0.0),
                               "events": [("request", "PID", 200, 200)]})
     answers = []
-    run = None
 
     def bind(self, reader, _bind=ControlStep._bind):
-        nonlocal run
         kernel = _bind(self, reader)
 
         class Counted:
@@ -71,15 +68,15 @@ def test_the_kernel_runs_the_steady_cycles_and_hands_back_the_rest():
 
     with mock.patch.object(ControlStep, "_bind", bind):
         got = drive("FF_PID", cycles, measured)
-    assert len(answers) == 299, "the loop's mode request went the Python path, every other cycle to the kernel"
-    assert sum(1 for a in answers if a & (CK.PYTHON | CK.CONTINUE)) == 0
-    assert got["mode"][-1] == "PID"
-    # a Controller_Mode_Request frame (accepted, then one out of range): handed back, then the Python path
-    batch, answers[:] = None, []
+    assert len(answers) == 300 and not any(a & CK.CONTINUE for a in answers)
+    assert got["mode"][199] == "FF_PID" and got["mode"][-1] == "PID"
+    # a Controller_Mode_Request frame (accepted, then one out of range), on the bus's receive states
+    answers[:] = []
     from palsctl.config import Config
     from palsctl.contract import contract
     from palsctl.control.inputs import ControllerInputs
     from palsctl.runtime.batch import BatchController
+    from palsctl.safety import Fault
     with mock.patch.object(ControlStep, "_bind", bind):
         batch = BatchController(Config(), mode="FF_PID")
         rx, values = batch.reader.rx, contract().mode_values
@@ -88,9 +85,10 @@ def test_the_kernel_runs_the_steady_cycles_and_hands_back_the_rest():
             if k in (150, 170):
                 rx.on_values("Controller_Mode_Request", {"RequestedMode": values["PID"] if k == 150 else 99.0}, t)
             batch.update(ControllerInputs(*c["row"]), t)
+            events = [e.message for e in batch.step.decision.events]
             if k == 150:
-                assert answers[-1] & CK.PYTHON and batch.step.decision.mode == "PID"
-                assert any("requested by CAN" in e.message for e in batch.step.decision.events)
+                assert batch.step.decision.mode == "PID" and any("requested by CAN" in e for e in events), events
             if k == 170:
-                assert answers[-1] & CK.PYTHON and any("rejected" in e.message for e in batch.step.decision.events)
-    assert sum(1 for a in answers if a & CK.PYTHON) == 2
+                assert any("rejected" in e for e in events), events
+                assert batch.step.decision.faults & Fault.MODE_REJECTED, "the refusal's fault bit"
+    assert len(answers) == 200

@@ -6,9 +6,9 @@ and gate, with no Python between them.
 
 It is ``step.InputReader.read`` followed by ``step.ControlStep.__call__``,
 taken apart where Python has work to do:
-* a Controller_Mode_Request frame (or a refused one) since the last cycle:
-  ``PYTHON`` before anything is changed (the mode request is Python's, and it
-  comes before the supervisor); the caller runs the whole Python path;
+* the mode requests (the loop's, the Controller_Mode_Request frames') come
+  before the supervisor: the caller hands them to it first (a refused one:
+  ``IN_REJECTED`` in ``flags``);
 * a corner event, or a corner lost or derated: ``CONTINUE`` after the
   supervisor (the corner monitor's views and the re-allocation are Python's);
   the caller builds the events and runs the law;
@@ -36,10 +36,8 @@ from ..safety_layout import (C_DERATED, C_FAULTS, C_LOST, EV_CORNER, F_SCALE, G_
 NAN = float("nan")
 INF = float("inf")
 H_FLAGS = len(HEALTH_COLUMNS)
-H_INVALID = HEALTH_COLUMNS.index("invalid_mask")
 HM_N = len(HEALTH_MESSAGE_COLUMNS)
 HM_ACCEPTED = HEALTH_MESSAGE_COLUMNS.index("accepted")
-HM_RANGE = HEALTH_MESSAGE_COLUMNS.index("range_errors")
 GATED_OK, REALLOCATE, RAN = step_bits()
 G_LAST = gate_offsets()[2]
 
@@ -51,16 +49,15 @@ EST_IMU = 3
 
 # the answer: the supervisor's (its fault bits, its EV_* bits above bit 32), and above bit 56 these
 SHIFT = 56
-PYTHON = 1              # nothing done: the caller runs the whole Python path
-CONTINUE = 2            # done up to the supervisor: the caller runs the law (corner events, re-allocation)
-LAW = 4                 # the law's bits (GATED_OK, REALLOCATE, RAN) from here
+CONTINUE = 1            # done up to the supervisor: the caller runs the law (corner events, re-allocation)
+LAW = 2                 # the law's bits (GATED_OK, REALLOCATE, RAN) from here
 
 
 def codes():
     """{name: value} of the estimators' kinds and the answer's fields, as Python
     sees them (compiled, they are C constants the module does not export)."""
     return {"EST_NONE": EST_NONE, "EST_KALMAN": EST_KALMAN, "EST_DRIVER": EST_DRIVER, "EST_IMU": EST_IMU,
-            "SHIFT": SHIFT, "PYTHON": PYTHON, "CONTINUE": CONTINUE, "LAW": LAW}
+            "SHIFT": SHIFT, "CONTINUE": CONTINUE, "LAW": LAW}
 
 
 class Cycle:
@@ -70,13 +67,12 @@ class Cycle:
     (``kf``: ``kalman_kernel.Bound``, or ``dm``: ``input_kernel.Bound``, as
     ``est``, EST_*), the receive states' rows it reads (``ah``, ``ah_rows``:
     Actuator_Health and its four fault signals; ``status``: Actuator_Status;
-    ``request``: Controller_Mode_Request; ``meas``: the input vector's first
-    measured torque) and ``seen`` (int64: Actuator_Status frames, mode
-    requests accepted and refused, as the Python path last saw them)."""
+    ``meas``: the input vector's first measured torque) and ``seen`` (int64:
+    the Actuator_Status frames handed on, shared with the Python path)."""
 
-    def __init__(self, rx, sb, ls, kf, dm, est, ah, ah_rows, status, request, meas, seen):
+    def __init__(self, rx, sb, ls, kf, dm, est, ah, ah_rows, status, meas, seen):
         self.rx, self.sb, self.ls, self.kf, self.dm, self.est = rx, sb, ls, kf, dm, est
-        self.ah, self.status, self.request, self.meas = ah, status, request, meas
+        self.ah, self.status, self.meas = ah, status, meas
         self.ah0, self.ah1, self.ah2, self.ah3 = ah_rows
         self.seen = seen
         self.ax = NAN
@@ -86,7 +82,8 @@ class Cycle:
 
     def run(self, t, dt, flags, foreign, overruns, torque_valid):
         """One cycle at ``t`` [s], ``dt`` [s] after the last: ``flags`` the CAN
-        state's IN_* bits, ``foreign`` the foreign frames so far,
+        state's IN_* bits and IN_REJECTED (a mode request refused just before),
+        ``foreign`` the foreign frames so far,
         ``overruns`` those of the last second, ``torque_valid`` the gate's
         last answer. Returns the answer (the module doc); the estimate, the
         inputs' finiteness and validity stay in ``ax``, ``ay``, ``finite``,
@@ -95,9 +92,6 @@ class Cycle:
         sb = self.sb
         mask = health(rx.st, rx.tim, rx.fail_limit, t, rx.hout)
         inputs(rx.st, rx.val, rx.rows, rx.message, rx.factor, rx.fill, rx.inp)
-        o = H_FLAGS + HM_N * self.request
-        if rx.hout[o + HM_ACCEPTED] != self.seen[1] or rx.hout[o + HM_RANGE] != self.seen[2]:
-            return PYTHON << SHIFT
         s = 0.0
         for i in range(rx.inp.shape[0]):
             s += rx.inp[i]

@@ -32,14 +32,15 @@ daemon's loop (through ``node.ControlNode``) and the batch simulator (through
 ``batch.BatchController``) call the same step with the same configuration, so
 a study's figure is the shipped daemon's figure.
 
-Both call it as ``step.cycle(reader, t, dt, ...)``: the steady cycle is then
-one call of the cycle kernel (``runtime.cycle_kernel``: the receive states'
-health and input vector, the estimator, the supervisor, the law and the gate
-over the same arrays), and ``read`` + ``step(inputs)`` -- the Python path --
-run only the cycles the kernel hands back (a mode request) or cannot run (an
-estimator or a supervisor it does not know: the tests' stand-ins). The two
-paths share every array; tests/test_cycle_kernel.py holds them equal bit for
-bit.
+Both call it as ``step.cycle(reader, t, dt, ...)``: a cycle is then the mode
+requests handed to the supervisor (Python: they come before it) and one call
+of the cycle kernel (``runtime.cycle_kernel``: the receive states' health and
+input vector, the estimator, the supervisor, the law and the gate over the
+same arrays; a lost or derated corner's re-allocation after it, in Python).
+``read`` + ``step(inputs)`` -- the Python path -- runs where the kernel cannot
+(an estimator or a supervisor it does not know: the tests' stand-ins) and is
+the reference tests/test_cycle_kernel.py holds the kernel to, bit for bit; the
+two share every array.
 
 Everything after the supervisor -- the crossfade's start and progress, the
 handover, the law's ``dt``, the running law over the input vector, the fade,
@@ -90,7 +91,7 @@ NAN2 = (math.nan, math.nan)
 GATED_OK, REALLOCATE, RAN = law_kernel.step_bits()
 LAW_KINDS = law_kernel.law_kinds()
 CK = SimpleNamespace(**codes())     # the cycle kernel's estimator kinds and answer fields
-_SHIFT, _PYTHON, _CONTINUE, _LAW = CK.SHIFT, CK.PYTHON, CK.CONTINUE, CK.LAW
+_SHIFT, _CONTINUE, _LAW = CK.SHIFT, CK.CONTINUE, CK.LAW
 _LOW = (1 << CK.SHIFT) - 1          # the supervisor's part of the answer
 if ATTITUDE != {"pitch", "roll", "pitch_rate", "roll_rate"} or MODE_TABLE["PID"].reads != ATTITUDE:
     raise ImportError(f"modes: the PID rung reads {sorted(MODE_TABLE['PID'].reads)}, law_kernel's LAW_PID "
@@ -238,9 +239,9 @@ class InputReader:
         self._corner_faults: tuple = ()
         self._corner_faults_at = 0            # Actuator_Health frames accepted when _corner_faults was read
         self._req = rx.states["Controller_Mode_Request"]
-        # Actuator_Status frames already handed on; Controller_Mode_Request frames accepted and refused
-        # already handled (shared with the cycle kernel: either path may run a cycle)
-        self.seen = np.zeros(3, np.int64)
+        self._req_seen = (0, 0)               # (accepted, refused) Controller_Mode_Request frames handled
+        # Actuator_Status frames already handed on (shared with the cycle kernel: either path may run a cycle)
+        self.seen = np.zeros(1, np.int64)
         self.live = LiveInputs(rx, self._inputs)
 
     def read(self, t: float, dt: float, can_state: str = "error-active", foreign_frames: int = 0,
@@ -260,29 +261,25 @@ class InputReader:
         n = health.accepted("Actuator_Status")
         measured_new = n != self.seen[0]
         self.seen[0] = n
-        seen = (health.accepted("Controller_Mode_Request"), health.range_errors_of("Controller_Mode_Request"))
-        requests = tuple(requests) + self._can_requests(seen) if requests or seen != self._requests_seen() else ()
         return StepInputs(t, dt, health, self._make(self._inputs.tolist()), corner_faults, measured_new,
-                          can_state, foreign_frames, overruns, requests)
+                          can_state, foreign_frames, overruns, self.requests(requests))
 
-    def _can_requests(self, seen: tuple) -> tuple:
-        """Mode requests from the CAN Controller_Mode_Request frames since the
-        last cycle (``seen``: its accepted frames and range errors now)."""
-        before = self._requests_seen()
-        if seen == before:
-            return ()
-        out = []
-        if seen[1] != before[1]:
+    def requests(self, requests: tuple = ()) -> tuple:
+        """``requests`` (the loop's: ((mode, source), ...)) and after them those
+        of the Controller_Mode_Request frames since the last look: an accepted
+        frame's mode, a refused one (out of range) as "<out of range>"."""
+        req = self._req
+        accepted, refused = req.accepted, req.range_errors
+        if accepted == self._req_seen[0] and refused == self._req_seen[1]:
+            return tuple(requests)
+        out = list(requests)
+        if refused != self._req_seen[1]:
             out.append(("<out of range>", "CAN Controller_Mode_Request"))
-        if seen[0] != before[0]:
-            v = int(self._req.values["RequestedMode"])
+        if accepted != self._req_seen[0]:
+            v = int(req.values["RequestedMode"])
             out.append((self._mode_names.get(v, f"value {v}"), "CAN Controller_Mode_Request"))
-        self.seen[1], self.seen[2] = seen
+        self._req_seen = (accepted, refused)
         return tuple(out)
-
-    def _requests_seen(self) -> tuple:
-        """(accepted, refused) Controller_Mode_Request frames already handled."""
-        return int(self.seen[1]), int(self.seen[2])
 
 
 class ControlStep:
@@ -414,26 +411,27 @@ class ControlStep:
         """One cycle on ``reader``'s receive states at ``t`` [s], ``dt`` [s] after
         the previous one (the other arguments as ``InputReader.read``'s): the
         cycle kernel (``cycle_kernel``) where nothing needs Python before the
-        supervisor, else ``self(reader.read(...))``; the cycle's inputs are then
-        ``inputs`` (a ``StepInputs``, or the reader's ``LiveInputs`` view)."""
+        supervisor, the mode requests (the loop's, then the CAN frames') handed to
+        the supervisor first; ``self(reader.read(...))`` where there is no
+        kernel. The cycle's inputs are then ``inputs`` (a ``StepInputs``, or the
+        reader's ``LiveInputs`` view)."""
         kernel = self._cycle if self._cycle_reader is reader and self._cycle_est is self.estimator \
             else self._bind(reader)
         if overruns:
             self._note_overruns(t, overruns)
-        if requests or kernel is None:
-            inputs = reader.read(t, dt, can_state, foreign_frames, 0, requests)
-            return self(inputs)
+        if kernel is None:
+            return self(reader.read(t, dt, can_state, foreign_frames, 0, requests))
+        sup = self.supervisor
+        for mode, source in reader.requests(requests):      # before the supervisor, as the Python path
+            sup.request_mode(mode, t, source)
         times = self._overrun_times
         if times:
             while times and times[0] < t - 1.0:
                 times.popleft()
-        sup = self.supervisor
         sup.plan(reader.rx.expected)
-        answer = kernel.run(t, dt, CAN_FLAGS.get(can_state, 0), foreign_frames, len(times), self._torque_valid)
+        answer = kernel.run(t, dt, CAN_FLAGS.get(can_state, 0) | sup.rejected_flag(), foreign_frames, len(times),
+                            self._torque_valid)
         top = answer >> _SHIFT
-        if top & _PYTHON:
-            inputs = reader.read(t, dt, can_state, foreign_frames, 0, requests)
-            return self(inputs)
         live = reader.live.at(t, dt)
         d = sup.decide(answer & _LOW, t, kernel.valid, foreign_frames)
         if top & _CONTINUE:
@@ -466,8 +464,7 @@ class ControlStep:
         rows = tuple(ah.rows.start + ah.spec.signals.index(f"Fault{c}") for c in self.contract.corners)
         self._cycle = None if kind is None else Cycle(
             rx.kernel, self.supervisor._k, self._kernel, kf, dm, kind, rx.index("Actuator_Health"), rows,
-            rx.index("Actuator_Status"), rx.index("Controller_Mode_Request"), FIELDS.index("meas_torque_fl"),
-            reader.seen)
+            rx.index("Actuator_Status"), FIELDS.index("meas_torque_fl"), reader.seen)
         self._cycle_reader, self._cycle_est = reader, est
         return self._cycle
 
