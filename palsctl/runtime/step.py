@@ -66,6 +66,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..bus import rx_kernel
 from ..bus.receive import Health, Receiver, RxLimits
 from ..config import Config
 from ..contract import Contract, contract as default_contract
@@ -85,6 +86,7 @@ from ..control.modes import ATTITUDE, FEEDFORWARD_MODES, TABLE as MODE_TABLE
 from ..safety import CAN_FLAGS, REQUIRED, Decision, State, Supervisor
 
 ZERO4 = (0.0, 0.0, 0.0, 0.0)
+FRAMES = rx_kernel.STATE_COLUMNS.index("frames")     # a receive state's frames counter
 RUNNING = (State.ACTIVE, State.DEGRADED)
 GRID_EPS = 1e-6          # [s] float slack when comparing loop time with a schedule
 NAN2 = (math.nan, math.nan)
@@ -240,6 +242,8 @@ class InputReader:
         self._corner_faults_at = 0            # Actuator_Health frames accepted when _corner_faults was read
         self._req = rx.states["Controller_Mode_Request"]
         self._req_seen = (0, 0)               # (accepted, refused) Controller_Mode_Request frames handled
+        self._req_row = rx.st[rx.index("Controller_Mode_Request")]     # a view of its receive state
+        self._req_frames = 0                  # its frames when last looked at
         # Actuator_Status frames already handed on (shared with the cycle kernel: either path may run a cycle)
         self.seen = np.zeros(1, np.int64)
         self.live = LiveInputs(rx, self._inputs)
@@ -268,10 +272,14 @@ class InputReader:
         """``requests`` (the loop's: ((mode, source), ...)) and after them those
         of the Controller_Mode_Request frames since the last look: an accepted
         frame's mode, a refused one (out of range) as "<out of range>"."""
+        frames = self._req_row.item(FRAMES)
+        if frames == self._req_frames:      # no frame of it since the last look (one array read a cycle)
+            return requests
+        self._req_frames = frames
         req = self._req
         accepted, refused = req.accepted, req.range_errors
         if accepted == self._req_seen[0] and refused == self._req_seen[1]:
-            return tuple(requests)
+            return requests
         out = list(requests)
         if refused != self._req_seen[1]:
             out.append(("<out of range>", "CAN Controller_Mode_Request"))
