@@ -48,16 +48,23 @@ def test_the_first_trigger_frame_is_t_zero():
     from helpers import ScriptedPlant, measurements
     cfg = parse({"telemetry": {"enabled": False}, "bus": {"channel": "frame-zero"},
                  "loop": {"freeze_gc": False, "clock": "frame", "trigger_timeout_s": 2.0}})
-    seen = []
-    d = Daemon(cfg, controller_hook=lambda dd, now: (seen.append(now), len(seen) >= 3 and dd.request_stop()))
+    seen, ran = [], threading.Event()
+
+    def hook(dd, now):
+        seen.append(now)
+        if len(seen) >= 3:
+            dd.request_stop()
+        ran.set()
+    d = Daemon(cfg, controller_hook=hook)
     bus = can.Bus(interface="virtual", channel="frame-zero")
     plant, stop = ScriptedPlant(bus), threading.Event()
 
     def feed():
         time.sleep(0.3)                          # the daemon idles first: that time is not on its clock
-        while not stop.is_set():
+        while not stop.is_set():                 # in lockstep: the next set once the daemon ran a cycle
+            ran.clear()
             plant.send(measurements())
-            time.sleep(0.002)
+            ran.wait(timeout=10)
     th = threading.Thread(target=feed, daemon=True)
     th.start()
     try:
