@@ -47,7 +47,7 @@ def measure(cycles: int) -> dict:
     import numpy as np
 
     sys.path.insert(0, str(ROOT / "tests"))
-    from helpers import ScriptedPlant, make_node, measurements
+    from helpers import ScriptedPlant, flush_peer, make_node, measurements
     from palsctl.config import parse
     from palsctl.control.feedforward import default_calibration_path, load_calibration
     from palsctl.telemetry.sink import QueueSink
@@ -113,10 +113,7 @@ def measure(cycles: int) -> dict:
         t0 = clock()
         node.cycle(t, period)
         rows.append((drain, can_recv, acc["read"], acc["send"], acc["can_send"], clock() - t0))
-        if k % 64 == 0:
-            sink.take(0.0)
-            while b.recv(timeout=0.0) is not None:
-                pass
+        flush_peer(k, sink, b)
     assert node.decision.mode == "FF_PID", node.decision
     a.shutdown()
     b.shutdown()

@@ -34,7 +34,6 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
-from unittest import mock
 
 import numpy as np
 
@@ -44,20 +43,13 @@ import can  # noqa: E402
 
 import safety_oracle  # noqa: E402
 import test_safety_kernel  # noqa: E402
-from helpers import ScriptedPlant, make_node, measurements  # noqa: E402
+from helpers import ScriptedPlant, flush_peer, make_node, measurements, python_path  # noqa: E402
 from palsctl import safety, safety_kernel  # noqa: E402
 from palsctl.bus.receive import Receiver, RxLimits  # noqa: E402
 from palsctl.config import Config, parse  # noqa: E402
 from palsctl.contract import contract  # noqa: E402
 from palsctl.control.feedforward import default_calibration_path, load_calibration  # noqa: E402
-from palsctl.runtime.step import ControlStep  # noqa: E402
 from palsctl.telemetry.sink import QueueSink  # noqa: E402
-
-
-def python_path():
-    """The node's step on its Python path (``InputReader.read`` + ``ControlStep.__call__``), where
-    ``Supervisor.step`` is a call of its own: the daemon's cycle kernel runs the supervisor inside it."""
-    return mock.patch.object(ControlStep, "_bind", lambda self, reader: None)
 
 
 def lockstep(node, plant, m, a, b, sink, cycles: int, period: float) -> None:
@@ -68,10 +60,7 @@ def lockstep(node, plant, m, a, b, sink, cycles: int, period: float) -> None:
         plant.send(m)
         node.drain(k * period)
         node.cycle(k * period, period)
-        if k % 64 == 0:
-            sink.take(0.0)
-            while b.recv(timeout=0.0) is not None:
-                pass
+        flush_peer(k, sink, b)
     assert node.decision.mode == "FF_PID", node.decision
     a.shutdown()
     b.shutdown()

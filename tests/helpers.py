@@ -101,6 +101,24 @@ def one_line(out) -> str:
     return lines[0]
 
 
+def python_path():
+    """The control step on its Python path (``InputReader.read`` + ``ControlStep.__call__``) on every
+    cycle, no cycle kernel bound: the reference the kernel is held to, and where ``Supervisor.step``
+    is a call of its own (a context manager)."""
+    from unittest import mock
+    from palsctl.runtime.step import ControlStep
+    return mock.patch.object(ControlStep, "_bind", lambda self, reader: None)
+
+
+def flush_peer(k: int, sink, bus, every: int = 64) -> None:
+    """Every ``every`` cycles of a lockstep benchmark: the telemetry taken and the peer's receive queue
+    emptied (the daemon's commands it does not read), so neither grows over the run."""
+    if k % every == 0:
+        sink.take(0.0)
+        while bus.recv(timeout=0.0) is not None:
+            pass
+
+
 def wait_until(condition, timeout: float, what: str, poll: float = 0.05):
     """Poll ``condition()`` until it is true; fail naming ``what`` after ``timeout``
     seconds. For a state another process or thread reaches (a file on disk, a

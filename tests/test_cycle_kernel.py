@@ -17,13 +17,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 
 from palsctl.runtime.step import CK, ControlStep
+from helpers import python_path
 from step_reference import drive
 from test_step_compiled import build, scripts
-
-
-def python_path():
-    """The Python path on every cycle: no cycle kernel is bound."""
-    return mock.patch.object(ControlStep, "_bind", lambda self, reader: None)
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

@@ -179,6 +179,13 @@ class StepOutput(NamedTuple):
 _step_output = partial(tuple.__new__, StepOutput)
 
 
+def _measured(m, health) -> tuple | None:
+    """The measured torques [N m] x4 of ``m`` if its Actuator_Status is valid in ``health``, else None."""
+    if not health.is_valid("Actuator_Status"):
+        return None
+    return m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr
+
+
 def _or(bits) -> int:
     """The OR of the ints ``bits``."""
     out = 0
@@ -366,18 +373,13 @@ class ControlStep:
             if corner_faults is not self._corner_faults:     # the reader hands on the same tuple until it changes
                 self._corner_faults, self._act_faults = corner_faults, _or(corner_faults)
             act_faults = self._act_faults
-        measured = None
-        if health.is_valid("Actuator_Status"):
-            measured = (m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr)
-        times = self._overrun_times
-        if times:
-            while times and times[0] < t - 1.0:
-                times.popleft()
+        measured = _measured(m, health)
+        overruns_last_s = self._overruns_last_s(t)
         estimator = self.estimator
         accel = None
         if estimator is not None and finite:
             accel = estimator.update(m, t)
-        d = sup.step(t, dt, health, valid, act_faults, len(times), estimator is None or estimator.healthy,
+        d = sup.step(t, dt, health, valid, act_faults, overruns_last_s, estimator is None or estimator.healthy,
                      self._torque_valid, can_state, foreign_frames, corner_faults, measured, measured_new)
         ax, ay = accel if accel is not None else NAN2
         return self._act(t, dt, d, m, finite, ax, ay, measured, inputs)
@@ -432,22 +434,15 @@ class ControlStep:
         sup = self.supervisor
         for mode, source in reader.requests(requests):      # before the supervisor, as the Python path
             sup.request_mode(mode, t, source)
-        times = self._overrun_times
-        if times:
-            while times and times[0] < t - 1.0:
-                times.popleft()
         sup.plan(reader.rx.expected)
-        answer = kernel.run(t, dt, CAN_FLAGS.get(can_state, 0) | sup.rejected_flag(), foreign_frames, len(times),
-                            self._torque_valid)
+        answer = kernel.run(t, dt, CAN_FLAGS.get(can_state, 0) | sup.rejected_flag(), foreign_frames,
+                            self._overruns_last_s(t), self._torque_valid)
         top = answer >> _SHIFT
         live = reader.live.at(t, dt)
         d = sup.decide(answer & _LOW, t, kernel.valid, foreign_frames)
         if top & _CONTINUE:
             m = live.m
-            health = live.health
-            measured = (m.meas_torque_fl, m.meas_torque_fr, m.meas_torque_rl, m.meas_torque_rr) \
-                if health.is_valid("Actuator_Status") else None
-            return self._act(t, dt, d, m, kernel.finite, kernel.ax, kernel.ay, measured, live)
+            return self._act(t, dt, d, m, kernel.finite, kernel.ax, kernel.ay, _measured(m, live.health), live)
         return self._done(t, d, top // _LAW, self._kernel.torque(), live)
 
     def _bind(self, reader: InputReader):
@@ -484,6 +479,13 @@ class ControlStep:
         if isinstance(law, VirtualAntiRollBar):
             return LAW_KINDS["bar"]
         return LAW_KINDS["pid" if law.model is None else "ff"]
+
+    def _overruns_last_s(self, t: float) -> int:
+        """The periods skipped within the second before ``t`` (older ones dropped)."""
+        times = self._overrun_times
+        while times and times[0] < t - 1.0:
+            times.popleft()
+        return len(times)
 
     def _note_overruns(self, t: float, skipped: int) -> None:
         """The loop missed ``skipped`` periods before ``t``: counted; more than
